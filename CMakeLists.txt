@@ -1,0 +1,101 @@
+cmake_minimum_required(VERSION 3.16)
+project(poi_motion VERSION 0.1.0 LANGUAGES CXX)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(POI_MOTION_BUILD_TESTS "Build the gtest and Python test suites" ON)
+option(POI_MOTION_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
+
+# catkin only describes the package to ROS; the core below never links it.
+find_package(catkin REQUIRED)
+catkin_package(
+  INCLUDE_DIRS include
+  LIBRARIES poi_motion_core
+)
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(yaml-cpp REQUIRED)
+
+set(POI_MOTION_WARNINGS -Wall -Wextra -Werror)
+
+# ---------------------------------------------------------------------------
+# Core: everything that computes.  No ROS include, no ROS library.
+add_library(poi_motion_core
+  src/core/validation.cpp
+  src/core/model.cpp
+  src/core/statistics.cpp
+  src/core/multirate_kf.cpp
+  src/core/pid.cpp
+  src/core/trajectory.cpp
+  src/core/basis_ilc.cpp
+  src/core/metrics.cpp
+  src/core/scenario.cpp
+  src/core/closed_loop.cpp
+)
+add_library(poi_motion::core ALIAS poi_motion_core)
+target_compile_features(poi_motion_core PUBLIC cxx_std_17)
+target_include_directories(poi_motion_core PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:include>)
+target_link_libraries(poi_motion_core PUBLIC Eigen3::Eigen PRIVATE yaml-cpp)
+target_compile_options(poi_motion_core PRIVATE ${POI_MOTION_WARNINGS})
+set_target_properties(poi_motion_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+# Single-process closed-loop runner.
+add_executable(poi_run src/apps/poi_run.cpp)
+target_link_libraries(poi_run PRIVATE poi_motion::core)
+target_compile_options(poi_run PRIVATE ${POI_MOTION_WARNINGS})
+
+install(TARGETS poi_motion_core
+  ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
+  LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION})
+install(TARGETS poi_run RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+install(DIRECTORY include/poi_motion/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
+install(DIRECTORY config/ DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION}/config)
+
+# ---------------------------------------------------------------------------
+if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  find_package(Python3 REQUIRED COMPONENTS Interpreter)
+
+  function(poi_add_gtest name)
+    add_executable(${name} ${ARGN})
+    target_link_libraries(${name} PRIVATE poi_motion::core GTest::gtest GTest::gtest_main)
+    target_compile_options(${name} PRIVATE ${POI_MOTION_WARNINGS})
+    target_compile_definitions(${name} PRIVATE
+      POI_MOTION_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
+    add_test(NAME ${name} COMMAND ${name} --gtest_color=no)
+  endfunction()
+
+  poi_add_gtest(test_model test/test_model.cpp)
+  poi_add_gtest(test_statistics test/test_statistics.cpp)
+  poi_add_gtest(test_multirate_kf test/test_multirate_kf.cpp)
+  poi_add_gtest(test_pid test/test_pid.cpp)
+  poi_add_gtest(test_trajectory test/test_trajectory.cpp)
+  poi_add_gtest(test_basis_ilc test/test_basis_ilc.cpp)
+  poi_add_gtest(test_scenario test/test_scenario.cpp)
+  poi_add_gtest(test_closed_loop test/test_closed_loop.cpp)
+  poi_add_gtest(test_tick_allocations test/test_tick_allocations.cpp)
+
+  # Independent oracles in Python (SciPy): /usr/bin/python3 has SciPy, the
+  # pyenv python3 first on PATH does not.
+  add_test(NAME test_model_scipy
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_model_scipy.py
+            $<TARGET_FILE:poi_run>)
+  add_test(NAME test_floor_targets
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_floor_targets.py
+            $<TARGET_FILE:poi_run> ${CMAKE_CURRENT_SOURCE_DIR}/config)
+endif()
+
+if(POI_MOTION_BUILD_BENCHMARKS)
+  find_package(benchmark QUIET)
+  if(benchmark_FOUND)
+    add_executable(bench_tick test/benchmark/bench_tick.cpp)
+    target_link_libraries(bench_tick PRIVATE poi_motion::core benchmark::benchmark)
+    target_compile_options(bench_tick PRIVATE ${POI_MOTION_WARNINGS})
+    install(TARGETS bench_tick RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+  endif()
+endif()

@@ -1,0 +1,28 @@
+<?xml version="1.0"?>
+<package format="3">
+  <name>poi_motion</name>
+  <version>0.1.0</version>
+  <description>
+    Real-time motion control of a point of interest the encoder cannot see:
+    multi-rate delayed-measurement Kalman filter fusing an 8 kHz encoder with a
+    slow, delayed camera, PID on the fused estimate and learned feedforward (ILC).
+    The core is ROS-free; a ROS 1 wrapper sits on top.
+  </description>
+  <maintainer email="dev@poi-motion.invalid">poi_motion developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <buildtool_depend>catkin</buildtool_depend>
+
+  <depend>eigen</depend>
+  <depend>yaml-cpp</depend>
+
+  <test_depend>gtest</test_depend>
+  <test_depend>benchmark</test_depend>
+  <test_depend>python3-numpy</test_depend>
+  <test_depend>python3-scipy</test_depend>
+  <test_depend>python3-yaml</test_depend>
+
+  <export>
+    <build_type>catkin</build_type>
+  </export>
+</package>

@@ -1,0 +1,18 @@
+#!/usr/bin/env bash
+# The README's experiment command: installs what it needs, builds, runs a
+# scenario (Scenario 1 at h_vision = 1 ms by default) in the single-process
+# closed loop with the paper-faithful and encoder-only estimators beside ours,
+# over 200 Monte Carlo seeds, and writes the report to results/<scenario>/.
+#   scripts/run_experiment.sh [config/scenarioN_hvM.yaml] [extra poi_run options]
+source "$(dirname "$0")/common.sh"
+scenario=${1:-$POI_REPO/config/scenario1_hv1.yaml}
+shift || true
+poi_build
+name=$(basename "$scenario" .yaml)
+out="$POI_REPO/results/$name"
+mkdir -p "$out"
+run="$POI_REPO/install/poi_motion/lib/poi_motion/poi_run"
+"$run" "$scenario" --compare --seeds 200 --csv "$out/series.csv" "$@" | tee "$out/table.txt"
+"$run" "$scenario" --compare --seeds 200 --json "$@" > "$out/metrics.json"
+echo
+echo "report: $out/table.txt (per-die tables), $out/metrics.json, $out/series.csv (time series, SI units)"
