@@ -1,0 +1,234 @@
+#!/usr/bin/python3
+"""Independent SciPy oracle for the plant model of poi_motion (eq. 7 and 17).
+
+Usage: /usr/bin/python3 test/test_model_scipy.py PATH_TO_poi_run
+
+For every config/*.yaml (config is ../config relative to this file) it runs
+`poi_run CONFIG --print-model`, which prints one JSON line
+
+    {"mass_kg", "damping_n_s_per_m", "h_s", "sigma_force_n", "F", "G", "Q"}
+
+and compares F and G with scipy.signal.cont2discrete((A, B, C, D), h,
+method='zoh') for A = [[0, 1], [0, -c/m]], B = [[0], [1/m]], C = [[1, 0]],
+D = [[0]], to 1e-12 relative, and Q with sigma^2 G G^T.  A few extra (m, c, h)
+are tested through temporary scenario files, including c = 0 and a very heavy
+damping.  The last line printed is "N passed, M failed"; the exit status is
+non-zero on any failure.
+"""
+
+import glob
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import unittest
+
+import numpy as np
+from scipy.signal import cont2discrete
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+CONFIG_DIR = os.path.normpath(os.path.join(HERE, "..", "config"))
+POI_RUN = None  # set from argv[1] in main()
+
+RTOL = 1e-12
+
+
+def run_print_model(config_path):
+    """Runs poi_run CONFIG --print-model and returns the parsed JSON object."""
+    proc = subprocess.run([POI_RUN, config_path, "--print-model"], stdout=subprocess.PIPE,
+                          stderr=subprocess.PIPE, universal_newlines=True, timeout=60)
+    if proc.returncode != 0:
+        raise AssertionError("poi_run %s --print-model exited with %d: %s"
+                             % (config_path, proc.returncode, proc.stderr.strip()))
+    lines = [ln for ln in proc.stdout.splitlines() if ln.strip()]
+    if len(lines) != 1:
+        raise AssertionError("expected one JSON line from --print-model, got %r" % proc.stdout)
+    return json.loads(lines[0])
+
+
+def scipy_zoh(m, c, h):
+    A = np.array([[0.0, 1.0], [0.0, -c / m]])
+    B = np.array([[0.0], [1.0 / m]])
+    C = np.array([[1.0, 0.0]])
+    D = np.array([[0.0]])
+    Ad, Bd, _, _, dt = cont2discrete((A, B, C, D), h, method="zoh")
+    assert dt == h
+    return np.asarray(Ad, dtype=float), np.asarray(Bd, dtype=float).reshape(2)
+
+
+def assert_close(tc, actual, expected, what, rtol=RTOL):
+    """Elementwise |a - e| <= rtol * |e|, with an absolute floor of
+    rtol * 1e-3 * max|e| for entries that are zero (or underflow) in one of
+    the two, e.g. e^{-ah} for a very heavy damping."""
+    actual = np.asarray(actual, dtype=float)
+    expected = np.asarray(expected, dtype=float)
+    tc.assertEqual(actual.shape, expected.shape, what)
+    tc.assertTrue(np.all(np.isfinite(actual)), "%s: non-finite entries %r" % (what, actual))
+    scale = np.max(np.abs(expected))
+    floor = rtol * 1e-3 * scale
+    err = np.abs(actual - expected)
+    tol = np.maximum(rtol * np.abs(expected), floor)
+    bad = err > tol
+    if np.any(bad):
+        tc.fail("%s differs:\n actual   %r\n expected %r\n rel err  %r"
+                % (what, actual.tolist(), expected.tolist(),
+                   (err / np.maximum(np.abs(expected), 1e-300)).tolist()))
+
+
+def check_model(tc, model, m=None, c=None, h=None, sigma=None):
+    """Compares one --print-model object with SciPy; m, c, h, sigma (if
+    given) are the values the scenario file asked for."""
+    for key in ("mass_kg", "damping_n_s_per_m", "h_s", "sigma_force_n", "F", "G", "Q"):
+        tc.assertIn(key, model)
+    mm, cc, hh, ss = (float(model["mass_kg"]), float(model["damping_n_s_per_m"]),
+                      float(model["h_s"]), float(model["sigma_force_n"]))
+    if m is not None:
+        tc.assertEqual(mm, m)
+    if c is not None:
+        tc.assertEqual(cc, c)
+    if h is not None:
+        tc.assertAlmostEqual(hh / h, 1.0, delta=1e-15)
+    if sigma is not None:
+        tc.assertEqual(ss, sigma)
+    F = np.array(model["F"], dtype=float)
+    G = np.array(model["G"], dtype=float)
+    Q = np.array(model["Q"], dtype=float)
+    tc.assertEqual(F.shape, (2, 2))
+    tc.assertEqual(G.shape, (2,))
+    tc.assertEqual(Q.shape, (2, 2))
+
+    Fs, Gs = scipy_zoh(mm, cc, hh)
+    label = "m=%r c=%r h=%r" % (mm, cc, hh)
+    assert_close(tc, F, Fs, label + " F")
+    assert_close(tc, G, Gs, label + " G")
+    # Structure of eq. 7: F(1,0) = 0 and F(0,0) = 1 up to rounding.
+    tc.assertLessEqual(abs(F[1, 0]), 1e-15, label)
+    tc.assertLessEqual(abs(F[0, 0] - 1.0), RTOL, label)
+
+    # Eq. 17 with the printed G and with SciPy's G.
+    Qx = ss * ss * np.outer(G, G)
+    assert_close(tc, Q, Qx, label + " Q vs sigma^2 G G^T (printed G)", rtol=1e-14)
+    assert_close(tc, Q, ss * ss * np.outer(Gs, Gs), label + " Q vs sigma^2 G G^T (SciPy G)")
+    # (s^2 G) G^T is evaluated entry by entry, so Q(0,1) and Q(1,0) may differ
+    # in the last bit.
+    tc.assertLessEqual(abs(Q[0, 1] - Q[1, 0]), 4e-16 * abs(Q[0, 1]), label + " Q symmetric")
+
+
+class ConfigModels(unittest.TestCase):
+    """One test per config/*.yaml (methods added below)."""
+
+    def test_config_dir_not_empty(self):
+        self.assertTrue(glob.glob(os.path.join(CONFIG_DIR, "*.yaml")), "no config/*.yaml in " + CONFIG_DIR)
+
+
+def _make_config_test(path):
+    def test(self):
+        check_model(self, run_print_model(path))
+    return test
+
+
+for _path in sorted(glob.glob(os.path.join(CONFIG_DIR, "*.yaml"))):
+    _name = "test_config_" + os.path.splitext(os.path.basename(_path))[0]
+    setattr(ConfigModels, _name, _make_config_test(_path))
+
+
+# (mass_kg, damping_n_s_per_m, h_encoder_ms, force_noise_n or None).  The
+# default iteration (50 ms) must be a whole number of encoder periods and
+# h_vision (8 ms) >= h_encoder.
+EXTRA_CASES = [
+    (4.0, 40.0, 0.125, None),        # the configured axis
+    (4.0, 0.0, 0.125, None),         # c = 0: the double integrator
+    (1.0, 0.0, 2.0, 0.5),            # c = 0, long period
+    (0.5, 3.0, 1.0, None),
+    (25.0, 2500.0, 0.05, 1.0),       # a h = 5e-3 at a short period
+    (10.0, 1e4, 5.0, None),          # a h = 5
+    (1.0, 1e6, 0.125, None),         # very heavy damping: a h = 125, e^{-ah} ~ 5e-55
+    (0.1, 1e6, 1.0, 3.0),            # a h = 1e4, e^{-ah} = 0
+    (1e4, 1e-3, 5.0, None),          # heavy mass, tiny damping
+    (0.001, 1e6, 2.0, None),         # a h = 2e6: the closed form keeps F(0,0) = 1
+]
+
+
+
+class ExtraModels(unittest.TestCase):
+    """Temporary scenario files with other (m, c, h)."""
+
+    def _model_for(self, m, c, h_ms, sigma):
+        plant = "plant: {mass_kg: %r, damping_n_s_per_m: %r%s}\n" % (
+            m, c, "" if sigma is None else ", force_noise_n: %r" % sigma)
+        sensors = "sensors: {h_encoder_ms: %r, h_vision_ms: 8}\n" % h_ms
+        fd, path = tempfile.mkstemp(suffix=".yaml", prefix="h2_model_")
+        try:
+            with os.fdopen(fd, "w") as f:
+                f.write(plant + sensors)
+            return run_print_model(path)
+        finally:
+            os.unlink(path)
+
+    def test_bad_plant_is_refused(self):
+        fd, path = tempfile.mkstemp(suffix=".yaml", prefix="h2_model_")
+        try:
+            with os.fdopen(fd, "w") as f:
+                f.write("plant: {mass_kg: 0}\n")
+            proc = subprocess.run([POI_RUN, path, "--print-model"], stdout=subprocess.PIPE,
+                                  stderr=subprocess.PIPE, universal_newlines=True, timeout=60)
+        finally:
+            os.unlink(path)
+        self.assertNotEqual(proc.returncode, 0)
+        self.assertIn("plant.mass_kg", proc.stderr)
+        self.assertEqual(proc.stdout.strip(), "")
+
+
+def _make_extra_test(m, c, h_ms, sigma):
+    def test(self):
+        model = self._model_for(m, c, h_ms, sigma)
+        check_model(self, model, m=m, c=c, h=h_ms * 1e-3, sigma=0.02 if sigma is None else sigma)
+        if c == 0.0:
+            # Closed form of the double integrator as a second oracle.
+            h = h_ms * 1e-3
+            assert_close(self, model["F"], [[1.0, h], [0.0, 1.0]], "double integrator F")
+            assert_close(self, model["G"], [h * h / (2.0 * m), h / m], "double integrator G")
+    return test
+
+
+for _i, (_m, _c, _h, _s) in enumerate(EXTRA_CASES):
+    setattr(ExtraModels, "test_extra_%02d_m%g_c%g_h%gms" % (_i, _m, _c, _h), _make_extra_test(_m, _c, _h, _s))
+
+
+
+class CountingResult(unittest.TextTestResult):
+    """Counts passes so the summary line can report them."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.passed = 0
+
+    def addSuccess(self, test):
+        super().addSuccess(test)
+        self.passed += 1
+
+
+def main():
+    global POI_RUN
+    if len(sys.argv) < 2:
+        sys.stderr.write("usage: %s PATH_TO_poi_run\n" % sys.argv[0])
+        return 2
+    POI_RUN = os.path.abspath(sys.argv[1])
+    if not (os.path.isfile(POI_RUN) and os.access(POI_RUN, os.X_OK)):
+        sys.stderr.write("poi_run not found or not executable: %s\n" % POI_RUN)
+        print("0 passed, 1 failed")
+        return 1
+    loader = unittest.TestLoader()
+    suite = unittest.TestSuite()
+    suite.addTests(loader.loadTestsFromTestCase(ConfigModels))
+    suite.addTests(loader.loadTestsFromTestCase(ExtraModels))
+    runner = unittest.TextTestRunner(verbosity=2, resultclass=CountingResult, stream=sys.stdout)
+    result = runner.run(suite)
+    failed = len(result.failures) + len(result.errors) + len(result.unexpectedSuccesses)
+    print("%d passed, %d failed" % (result.passed, failed))
+    return 0 if failed == 0 and result.passed > 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
