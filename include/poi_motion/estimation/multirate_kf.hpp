@@ -1,0 +1,278 @@
+// Multi-rate delayed-measurement Kalman filter (seed 000, Algorithms 1-4).
+//
+// State x = [p, v, b]: table position p [m], velocity v [m/s] and the offset b
+// [m] of the point of interest (the die under the camera) from its nominal
+// place on the table.  Encoder: z_e = C_e x + v_e, C_e = [1 0 0], R_e = s_e^2
+// (eq. 15).  Vision, converted by the caller to table coordinates (die
+// position minus its nominal offset): z_v = C_v x + v_v, C_v = [1 0 1],
+// R_v = s_v^2 (eq. 16).  Dynamics: the ZOH mass-damper of eq. 7 with
+// Q = s_f^2 G G^T (eq. 17), extended by b_{k+1} = b_k + w_b.
+//
+// Every tick k (Algorithms 1-3): predict x_k^- = F x_{k-1} + G u_{k-1}, then
+// the encoder update, then the fusion of every vision sample that arrived.
+// A vision sample carries its capture time; its capture tick s = round(t/h)
+// fixes the delay k - s, which may differ from sample to sample.
+//
+// Delayed fusion (selectable):
+//  - Larsen et al. 1998, as the seed writes it (with MISSION.md's
+//    corrections):  at the capture tick keep x_s, P_s (the estimate at s
+//    without the vision sample, i.e. after that tick's encoder update);
+//    M_k = prod_{j=s+1..k} (I - K_j C_e) F;  K* = M_k P_s C_v^T S^-1 with
+//    S = C_v P_s C_v^T + R_v;  x_k(+) = x_e + K* (z_v - C_v x_s);
+//    P_k(+) = P_e - K* C_v P_s M_k^T.  (The seed's z* - C x_e reduces to
+//    z_v - C_v x_s; with this reading a zero delay gives the exact update.)
+//    One frame in flight at a time: tau_vision >= h_vision is refused.
+//  - Exact re-propagation: restore the stored estimate at s, apply the
+//    sample there and re-run the stored encoder samples and inputs up to k.
+//    Equals a filter that had the sample at its capture instant; several
+//    frames may be in flight and may arrive out of order.
+//
+// Bias handling (selectable):
+//  - none: b is pinned at 0 (zero covariance): the two-state filter.
+//  - threshold (Algorithm 4, persistent): b is pinned; when the corrected
+//    encoder at s disagrees with the frame by more than E, the encoder offset
+//    is reset to z_e,s - z_v,s and kept for all later ticks.  We keep it
+//    because the seed's figures (the estimate follows the die for the rest
+//    of the iteration) only make sense that way.
+//  - threshold_literal: Algorithm 4 read literally: only the Mode-3 encoder
+//    sample is corrected, so the next encoder updates undo it.
+//  - augmented: b is a filter state; its covariance is re-opened when the
+//    camera moves to the next die.  A die that slips is followed by change
+//    detection (two-sided CUSUM on the normalised, clipped vision innovations,
+//    gated ones included) that re-opens the bias covariance on an alarm: a
+//    random walk on b would cost precision on every die that does not slip,
+//    whereas the detector is silent there (false-alarm run length ~1e4 frames
+//    at the defaults).  A random walk remains available.
+//
+// Gating: a frame whose NIS exceeds the chi-square(1) quantile at
+// gate_probability is rejected and counted (e.g. the localiser reporting the
+// neighbouring die).
+//
+// Real-time: init() allocates the history once; push_vision() and tick() are
+// real-time safe (fixed-size arithmetic, no allocation, no locks, no logging).
+#pragma once
+
+#include <Eigen/Dense>
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "poi_motion/model.hpp"
+
+namespace poi_motion {
+
+enum class DelayedFusion { kLarsen, kRepropagate };
+enum class BiasHandling { kNone, kThreshold, kThresholdLiteral, kAugmented };
+
+const char* to_string(DelayedFusion f);
+const char* to_string(BiasHandling b);
+//! Parse "larsen" / "repropagate"; throws ConfigError naming `field`.
+DelayedFusion parse_delayed_fusion(const std::string& s, const std::string& field);
+//! Parse "none" / "threshold" / "threshold_literal" / "augmented".
+BiasHandling parse_bias_handling(const std::string& s, const std::string& field);
+
+struct EstimatorParams {
+  MassDamperParams plant;                        //!< model the filter uses
+  double h_encoder_s = 125e-6;                   //!< base period [s] (eq. 10-11)
+  double h_vision_s = 1e-3;                      //!< nominal camera period [s]
+  double tau_vision_s = 0.875e-3;                //!< nominal processing delay [s]
+  double sigma_encoder_m = 5e-9;                 //!< eq. 15 [m]
+  double sigma_vision_m = 3.5e-6;                //!< eq. 16 [m]
+  double sigma_force_n = 0.02;                   //!< eq. 17 force noise [N]
+  double initial_position_sigma_m = 1e-6;        //!< eq. 14 [m]
+  double initial_velocity_sigma_m_per_s = 1e-3;  //!< eq. 14 [m/s]
+  double initial_bias_sigma_m = 25e-6;           //!< prior spread of a die offset [m]
+  double die_change_sigma_m = 25e-6;             //!< re-open on the next die [m]
+  DelayedFusion fusion = DelayedFusion::kRepropagate;
+  BiasHandling bias = BiasHandling::kAugmented;
+  double bias_random_walk_m_per_sqrt_s = 0.0;    //!< random walk on b [m/sqrt(s)], >= 0
+  bool gating = true;                            //!< chi-square innovation gate on
+  double gate_probability = 0.9999;              //!< gate quantile, in (0.5, 1)
+  bool slip_detection = true;                    //!< CUSUM change detection on b
+  double cusum_drift = 0.5;                      //!< CUSUM allowance kappa [innovation sigmas]
+  double cusum_threshold = 8.0;                  //!< CUSUM alarm level h [innovation sigmas]
+  double cusum_clip = 3.0;                       //!< clip of each normalised innovation
+  double slip_reopen_sigma_m = 10e-6;            //!< re-open added on a slip alarm [m]
+  double threshold_m = -1.0;                     //!< Algorithm 4's E [m]; < 0: (s_e + s_v)/2
+  double history_s = 0.0;                        //!< delay history [s]; 0: 2 tau + 2 h_vision + 2 ms
+  double vision_timeout_s = 0.0;                 //!< declare vision lost after [s]; 0: 3 h_vision + tau
+
+  //! Throws ConfigError naming the field (prefixed by `prefix`), the value and
+  //! the rule.  Larsen refuses tau_vision >= h_vision.
+  void validate(const std::string& prefix = "estimator") const;
+  //! History length in ticks (> longest delay accepted).
+  int history_ticks() const;
+  //! Algorithm 4's threshold E actually used [m].
+  double threshold_used_m() const;
+  std::string to_string() const;
+};
+
+//! One camera measurement of the point of interest, in table coordinates.
+struct VisionSample {
+  double capture_time_s = 0.0;  //!< middle of the exposure, on the estimator's clock [s]
+  double position_m = 0.0;      //!< measured die position minus its nominal offset [m]
+};
+
+enum class VisionVerdict : std::uint8_t {
+  kFused,        //!< applied
+  kGated,        //!< rejected by the chi-square gate (outlier)
+  kStaleDie,     //!< captured before the camera moved to the current die
+  kTooOld,       //!< older than the history: never applied at the wrong time
+  kFromFuture,   //!< capture time after the current tick
+  kNonFinite,    //!< NaN or Inf in time or position
+  kOutOfOrder,   //!< Larsen only: another frame was fused while this one was in flight
+  kDuplicate,    //!< a frame with the same capture tick was already fused
+  kQueueFull,    //!< more frames arrived in one tick than the queue holds
+};
+const char* to_string(VisionVerdict v);
+
+//! What happened to the last vision sample processed.
+struct VisionOutcome {
+  VisionVerdict verdict = VisionVerdict::kFused;
+  std::int64_t capture_tick = 0;   //!< s
+  int delay_ticks = 0;             //!< k - s
+  double innovation_m = 0.0;       //!< z_v - C_v x_s
+  double innovation_var_m2 = 0.0;  //!< S
+  double nis = 0.0;                //!< innovation^2 / S
+  bool threshold_correction = false;  //!< Algorithm 4 fired
+  bool slip_alarm = false;            //!< change detector fired
+};
+
+struct EstimatorDiagnostics {
+  std::uint64_t ticks = 0;
+  std::uint64_t frames_received = 0;
+  std::uint64_t frames_fused = 0;
+  std::uint64_t frames_gated = 0;
+  std::uint64_t frames_stale_die = 0;
+  std::uint64_t frames_too_old = 0;
+  std::uint64_t frames_from_future = 0;
+  std::uint64_t frames_non_finite = 0;
+  std::uint64_t frames_out_of_order = 0;
+  std::uint64_t frames_duplicate = 0;
+  std::uint64_t frames_queue_full = 0;
+  std::uint64_t encoder_missing = 0;     //!< ticks without a finite encoder sample
+  std::uint64_t threshold_corrections = 0;
+  std::uint64_t slip_alarms = 0;
+  std::uint64_t die_changes = 0;
+  double nis_sum = 0.0;                  //!< sum of NIS over fused frames
+  double last_nis = 0.0;
+  std::int64_t last_fused_capture_tick = -1;
+  bool vision_lost = true;               //!< no fused frame within vision_timeout_s
+  int mode = 1;                          //!< seed's mode of the last tick: 1, 2 or 3
+};
+
+class MultiRateKalmanFilter {
+ public:
+  using Vec = Eigen::Vector3d;
+  using Mat = Eigen::Matrix3d;
+  static constexpr int kQueueCapacity = 16;
+
+  MultiRateKalmanFilter() = default;
+  //! Not real-time safe: validates (throws ConfigError) and allocates the history.
+  explicit MultiRateKalmanFilter(const EstimatorParams& params);
+  //! Not real-time safe.  Resets to eq. 14/18 with the given initial mean.
+  void init(const EstimatorParams& params, const Vec& x0 = Vec::Zero());
+
+  //! Real-time safe.  Queues a sample released by the vision pipeline; it is
+  //! processed by the next tick().
+  void push_vision(const VisionSample& sample);
+
+  //! Real-time safe.  The camera moves to the next die: from the next tick on,
+  //! the bias covariance is re-opened by die_change_sigma_m and frames captured
+  //! earlier are rejected as stale.
+  void start_new_die();
+
+  //! Real-time safe.  One base-rate step: predict with the input applied over
+  //! the previous period (ignored on the first tick), encoder update
+  //! (z_encoder_m NaN = missing sample), then every queued vision sample.
+  void tick(double u_prev_n, double z_encoder_m);
+
+  const Vec& state() const { return x_; }
+  const Mat& covariance() const { return P_; }
+  std::int64_t current_tick() const { return k_; }
+  double time_s() const { return static_cast<double>(k_) * p_.h_encoder_s; }
+  //! Estimated point-of-interest position in table coordinates [m] (C_v x).
+  double poi_position_m() const { return x_(0) + x_(2); }
+  //! Estimated offset of the point of interest from its nominal place [m].
+  double poi_offset_m() const;
+  //! Standard deviation of the point-of-interest position estimate [m].
+  double poi_sigma_m() const;
+  //! Estimated table (encoder) position [m].
+  double table_position_m() const { return poi_position_m() - poi_offset_m(); }
+  //! Encoder offset currently applied by the threshold correction [m].
+  double encoder_offset_m() const { return encoder_offset_m_; }
+  const EstimatorDiagnostics& diagnostics() const { return diag_; }
+  const VisionOutcome& last_vision_outcome() const { return last_outcome_; }
+  const EstimatorParams& params() const { return p_; }
+  const Mat& F() const { return F_; }
+  const Vec& G() const { return G_; }
+  const Mat& Q() const { return Q_; }
+
+ private:
+  struct Entry {
+    std::int64_t tick = -1;
+    double u_in = 0.0;          //!< input applied over (k-1, k] [N]
+    double reopen_m2 = 0.0;     //!< added to P_bb in the prediction into k
+    double z_raw = 0.0;         //!< encoder sample as received [m], NaN if missing
+    double z_e = 0.0;           //!< encoder sample used (after threshold correction), NaN if missing
+    Vec K_e = Vec::Zero();      //!< encoder gain at k
+    Vec x_enc = Vec::Zero();    //!< estimate at k after the encoder update only
+    Mat P_enc = Mat::Zero();
+    double z_v = 0.0;           //!< vision sample captured at k and fused (NaN if none)
+  };
+
+  Entry& entry(std::int64_t k) { return history_[static_cast<std::size_t>(k % history_len_)]; }
+  void predict(Vec& x, Mat& P, double u, double reopen_m2) const;
+  //! Scalar update; returns the gain.  c is a row of C_e or C_v.
+  static Vec scalar_update(Vec& x, Mat& P, const Vec& c, double z, double R);
+  void encoder_update(Entry& e);
+  void process_vision(const VisionSample& s, bool threshold_fired);
+  void fuse_larsen(std::int64_t s, double z, double S, const Vec& PsCt);
+  void fuse_repropagate(std::int64_t s, double z);
+  //! Returns true on an alarm (and schedules the re-open).
+  bool update_change_detector(double nu, double S);
+  //! Algorithm 4 on a frame that arrived this tick; true if it fired.
+  bool apply_threshold(const VisionSample& s);
+  bool bias_modelled() const { return p_.bias == BiasHandling::kAugmented; }
+
+  EstimatorParams p_;
+  Mat F_ = Mat::Identity();
+  Vec G_ = Vec::Zero();
+  Mat Q_ = Mat::Zero();
+  Vec c_e_ = Vec(1.0, 0.0, 0.0);
+  Vec c_v_ = Vec(1.0, 0.0, 1.0);
+  double R_e_ = 0.0, R_v_ = 0.0;
+  double gate_nis_ = 0.0;
+  double threshold_m_ = 0.0;
+  int vision_timeout_ticks_ = 0;
+
+  Vec x_ = Vec::Zero();
+  Mat P_ = Mat::Identity();
+  std::int64_t k_ = -1;
+  std::int64_t die_epoch_tick_ = 0;
+  std::int64_t last_fusion_arrival_tick_ = -1;  //!< Larsen: tick of the last vision fusion
+  double pending_reopen_m2_ = 0.0;
+  bool pending_new_die_ = false;
+  double encoder_offset_m_ = 0.0;     //!< threshold (persistent) offset o
+  double literal_correction_m_ = 0.0; //!< threshold_literal: b_k for this tick only
+  double cusum_pos_ = 0.0, cusum_neg_ = 0.0;
+  double cusum_pos_sum_ = 0.0, cusum_neg_sum_ = 0.0;  //!< raw innovations over the current run
+  int cusum_pos_n_ = 0, cusum_neg_n_ = 0;
+
+  std::vector<Entry> history_;
+  std::int64_t history_len_ = 1;
+  std::array<VisionSample, kQueueCapacity> queue_{};
+  int queue_size_ = 0;
+
+  EstimatorDiagnostics diag_;
+  VisionOutcome last_outcome_;
+};
+
+//! Algorithm 4: b = z_e,s - z_v,s if |z_e,s - z_v,s| > E, else 0.
+inline double bias_correction(double z_e_s, double z_v_s, double E) {
+  const double d = z_e_s - z_v_s;
+  return (d > E || d < -E) ? d : 0.0;
+}
+
+}  // namespace poi_motion

@@ -1,0 +1,527 @@
+// Tests of the multi-rate delayed-measurement Kalman filter against
+// independent oracles: a textbook Kalman filter written here with dynamic
+// Eigen matrices (no code shared with the filter under test), which receives
+// each vision sample at its capture instant.
+#include <gtest/gtest.h>
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <sstream>
+#include <vector>
+
+#include "poi_motion/estimation/multirate_kf.hpp"
+#include "poi_motion/model.hpp"
+#include "poi_motion/statistics.hpp"
+#include "poi_motion/validation.hpp"
+
+using namespace poi_motion;
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+
+namespace {
+
+constexpr double kH = 125e-6;
+
+//! The textbook filter: x = F x + G u, P = F P F' + Q; K = P h'(h P h' + R)^-1,
+//! x += K (z - h x), P = (I - K h) P.
+struct TextbookKf {
+  MatrixXd F, Q, P;
+  VectorXd G, x;
+  void predict(double u) {
+    x = F * x + G * u;
+    P = F * P * F.transpose() + Q;
+  }
+  void update(const VectorXd& h, double z, double R) {
+    const double S = h.dot(P * h) + R;
+    const VectorXd K = P * h / S;
+    x = x + K * (z - h.dot(x));
+    P = (MatrixXd::Identity(3, 3) - K * h.transpose()) * P;
+  }
+};
+
+struct Frame {
+  std::int64_t capture = 0;  // tick
+  std::int64_t release = 0;  // tick
+  double z = 0.0;            // table coordinates [m]
+};
+
+//! A recorded open-loop experiment on the exact model: inputs, encoder samples
+//! and camera frames of a die with a constant offset.
+struct Recording {
+  std::vector<double> u, z_e;
+  std::vector<Eigen::Vector3d> truth;
+  std::vector<Frame> frames;
+};
+
+EstimatorParams base_params() {
+  EstimatorParams p;
+  // The first encoder update with a 1 um prior against a 5 nm sensor cancels
+  // 1e-12 / 2.5e-17 = 4e4 in P(0,0), so two correct implementations differ
+  // there by ~1e-11 relative; a 10 nm prior keeps that rounding at 1e-15 and
+  // lets the comparisons below hold to 1e-12.
+  p.initial_position_sigma_m = 10e-9;
+  p.h_encoder_s = kH;
+  p.h_vision_s = 1e-3;
+  p.tau_vision_s = 0.875e-3;
+  p.gating = false;
+  p.slip_detection = false;
+  return p;
+}
+
+Recording record(const EstimatorParams& p, int ticks, std::uint64_t seed, int hv, int tau_ticks, int jitter_ticks,
+                 const Eigen::Vector3d& x0) {
+  const DiscreteMassDamper d = discretize(p.plant, p.h_encoder_s);
+  Rng rng(seed);
+  Recording r;
+  Eigen::Vector3d x = x0;
+  for (int k = 0; k < ticks; ++k) {
+    const double u = 6.0 * std::sin(2.0 * M_PI * 40.0 * k * kH) + 2.0 * std::cos(2.0 * M_PI * 7.0 * k * kH);
+    r.truth.push_back(x);
+    r.z_e.push_back(x(0) + p.sigma_encoder_m * rng.normal());
+    if (k % hv == 0) {
+      const int jit = jitter_ticks > 0 ? static_cast<int>((k / hv * 7) % (jitter_ticks + 1)) : 0;  // 0, 7, 14, 0, ...
+      r.frames.push_back({k, k + tau_ticks + jit, x(0) + x(2) + p.sigma_vision_m * rng.normal()});
+    }
+    r.u.push_back(u);
+    const Eigen::Vector2d xy = d.F * x.head<2>() + d.G * (u + p.sigma_force_n * rng.normal());
+    x.head<2>() = xy;
+  }
+  return r;
+}
+
+TextbookKf make_textbook(const EstimatorParams& p) {
+  const DiscreteMassDamper d = discretize(p.plant, p.h_encoder_s);
+  TextbookKf t;
+  t.F = MatrixXd::Identity(3, 3);
+  t.F.topLeftCorner(2, 2) = d.F;
+  t.G = VectorXd::Zero(3);
+  t.G.head(2) = d.G;
+  t.Q = MatrixXd::Zero(3, 3);
+  t.Q.topLeftCorner(2, 2) = p.sigma_force_n * p.sigma_force_n * d.G * d.G.transpose();
+  t.x = VectorXd::Zero(3);
+  t.P = MatrixXd::Zero(3, 3);
+  t.P(0, 0) = std::pow(p.initial_position_sigma_m, 2);
+  t.P(1, 1) = std::pow(p.initial_velocity_sigma_m_per_s, 2);
+  t.P(2, 2) = p.bias == BiasHandling::kAugmented ? std::pow(p.initial_bias_sigma_m, 2) : 0.0;
+  return t;
+}
+
+//! Oracle at tick k: the frames in `received` were fused at their capture instants.
+TextbookKf oracle_at(const EstimatorParams& p, const Recording& r, std::int64_t k, const std::vector<Frame>& received) {
+  TextbookKf t = make_textbook(p);
+  VectorXd ce(3), cv(3);
+  ce << 1, 0, 0;
+  cv << 1, 0, 1;
+  for (std::int64_t j = 0; j <= k; ++j) {
+    if (j > 0) t.predict(r.u[static_cast<std::size_t>(j - 1)]);
+    t.update(ce, r.z_e[static_cast<std::size_t>(j)], p.sigma_encoder_m * p.sigma_encoder_m);
+    for (const Frame& f : received) {
+      if (f.capture == j) t.update(cv, f.z, p.sigma_vision_m * p.sigma_vision_m);
+    }
+  }
+  return t;
+}
+
+//! Largest deviation in units of the oracle's scale: for x, |a - b| / (|b| + sigma);
+//! for P, |a - b| / sqrt(b_ii b_jj).
+double relative_gap(const MultiRateKalmanFilter& f, const TextbookKf& t) {
+  double worst = 0.0;
+
+  for (int i = 0; i < 3; ++i) {
+    const double s = std::sqrt(std::max(t.P(i, i), 0.0));
+    const double scale = std::fabs(t.x(i)) + s;
+    if (scale > 0.0) worst = std::max(worst, std::fabs(f.state()(i) - t.x(i)) / scale);
+    for (int j = 0; j < 3; ++j) {
+      const double sc = std::sqrt(std::max(t.P(i, i) * t.P(j, j), 0.0));
+      if (sc > 0.0) worst = std::max(worst, std::fabs(f.covariance()(i, j) - t.P(i, j)) / sc);
+    }
+  }
+  return worst;
+}
+
+//! Runs the filter over the recording, releasing frames at their release tick,
+//! and returns the worst gap to the oracle over all ticks.
+double worst_gap_to_oracle(const EstimatorParams& p, const Recording& r, int* frames_fused = nullptr) {
+  MultiRateKalmanFilter f(p);
+  std::vector<Frame> received;
+  double worst = 0.0;
+  for (std::int64_t k = 0; k < static_cast<std::int64_t>(r.u.size()); ++k) {
+    for (const Frame& fr : r.frames) {
+      if (fr.release == k) {
+        f.push_vision({static_cast<double>(fr.capture) * kH, fr.z});
+        received.push_back(fr);
+      }
+    }
+    f.tick(k > 0 ? r.u[static_cast<std::size_t>(k - 1)] : 0.0, r.z_e[static_cast<std::size_t>(k)]);
+    worst = std::max(worst, relative_gap(f, oracle_at(p, r, k, received)));
+  }
+  if (frames_fused) *frames_fused = static_cast<int>(f.diagnostics().frames_fused);
+  return worst;
+}
+
+}  // namespace
+
+// GIVEN no camera WHEN the filter runs THEN it is the textbook Kalman filter.
+TEST(MultiRateKf, WithoutVisionEqualsTextbookFilter) {
+  for (BiasHandling b : {BiasHandling::kNone, BiasHandling::kAugmented}) {
+    EstimatorParams p = base_params();
+    p.bias = b;
+    Recording r = record(p, 600, 11, 8, 7, 0, Eigen::Vector3d(0.0, 0.0, 12e-6));
+    r.frames.clear();
+    const double gap = worst_gap_to_oracle(p, r);
+    std::printf("[ measured ] no vision, bias %s: worst gap to the textbook filter %.3g\n", to_string(b), gap);
+    EXPECT_LT(gap, 1e-12) << "bias=" << to_string(b) << " gap=" << gap;
+  }
+}
+
+// GIVEN tau_v = 7 < h_v = 8 WHEN frames arrive late THEN re-propagation equals
+// the oracle that had each frame at its capture instant, at every tick.
+TEST(MultiRateKf, RepropagationEqualsOracleAtCaptureInstant) {
+  EstimatorParams p = base_params();
+  const Recording r = record(p, 400, 12, 8, 7, 0, Eigen::Vector3d(0.0, 0.0, 12e-6));
+  int fused = 0;
+  const double gap = worst_gap_to_oracle(p, r, &fused);
+  EXPECT_EQ(fused, 50);
+  std::printf("[ measured ] re-propagation, tau_v = 7: worst gap to the oracle %.3g\n", gap);
+  EXPECT_LT(gap, 1e-12) << "gap=" << gap;
+}
+
+// GIVEN several frames in flight with variable delays (out of order) WHEN they
+// arrive THEN re-propagation still equals the oracle at every tick.
+TEST(MultiRateKf, RepropagationHandlesFramesInFlightOutOfOrder) {
+  EstimatorParams p = base_params();
+  p.tau_vision_s = 20 * kH;  // 2.5 ms > h_vision = 1 ms: three frames in flight
+  p.history_s = 0.01;  // covers 20 + 20 ticks of delay
+  const Recording r = record(p, 400, 13, 8, 20, 20, Eigen::Vector3d(0.0, 0.0, -7e-6));
+  bool out_of_order = false;
+  for (std::size_t i = 1; i < r.frames.size(); ++i) out_of_order |= r.frames[i].release < r.frames[i - 1].release;
+  ASSERT_TRUE(out_of_order) << "the recording must exercise out-of-order arrival";
+  int fused = 0;
+  const double gap = worst_gap_to_oracle(p, r, &fused);
+  EXPECT_GT(fused, 40);
+  std::printf("[ measured ] re-propagation, 3 frames in flight, out of order: worst gap %.3g\n", gap);
+  EXPECT_LT(gap, 1e-12) << "gap=" << gap;
+}
+
+// GIVEN zero delay WHEN both methods run THEN Larsen equals re-propagation
+// (and both the oracle) at every tick.
+TEST(MultiRateKf, ZeroDelayLarsenEqualsRepropagation) {
+  EstimatorParams p = base_params();
+  p.tau_vision_s = 0.0;
+  const Recording r = record(p, 400, 14, 8, 0, 0, Eigen::Vector3d(0.0, 0.0, 20e-6));
+  EstimatorParams pl = p;
+  pl.fusion = DelayedFusion::kLarsen;
+  MultiRateKalmanFilter a(p), b(pl);
+  double worst = 0.0;
+  for (std::size_t k = 0; k < r.u.size(); ++k) {
+    for (const Frame& fr : r.frames) {
+      if (fr.release == static_cast<std::int64_t>(k)) {
+        a.push_vision({fr.capture * kH, fr.z});
+        b.push_vision({fr.capture * kH, fr.z});
+      }
+    }
+    const double u = k > 0 ? r.u[k - 1] : 0.0;
+    a.tick(u, r.z_e[k]);
+    b.tick(u, r.z_e[k]);
+    for (int i = 0; i < 3; ++i) {
+      const double s = std::sqrt(a.covariance()(i, i));
+      worst = std::max(worst, std::fabs(a.state()(i) - b.state()(i)) / (std::fabs(a.state()(i)) + s));
+      for (int j = 0; j < 3; ++j) {
+        worst = std::max(worst, std::fabs(a.covariance()(i, j) - b.covariance()(i, j)) /
+                                    std::sqrt(a.covariance()(i, i) * a.covariance()(j, j)));
+      }
+    }
+  }
+  std::printf("[ measured ] zero delay: worst gap Larsen vs re-propagation %.3g\n", worst);
+  EXPECT_LT(worst, 1e-12) << "worst=" << worst;
+  EXPECT_EQ(b.diagnostics().frames_fused, 50u);
+}
+
+// GIVEN a delay WHEN Larsen fuses THEN it is close to the oracle (it is not
+// exactly optimal: its innovation ignores the encoder samples after s) and
+// its covariance, the exact covariance of its own estimate, is never smaller.
+TEST(MultiRateKf, LarsenWithDelayIsCloseToOracleAndHonest) {
+  EstimatorParams p = base_params();
+  p.fusion = DelayedFusion::kLarsen;
+  const Recording r = record(p, 400, 15, 8, 7, 0, Eigen::Vector3d(0.0, 0.0, 20e-6));
+  MultiRateKalmanFilter f(p);
+  std::vector<Frame> received;
+  double worst_sigma = 0.0;
+  for (std::size_t k = 0; k < r.u.size(); ++k) {
+    bool arrived = false;
+    for (const Frame& fr : r.frames) {
+      if (fr.release == static_cast<std::int64_t>(k)) {
+        f.push_vision({fr.capture * kH, fr.z});
+        received.push_back(fr);
+        arrived = true;
+      }
+    }
+    f.tick(k > 0 ? r.u[k - 1] : 0.0, r.z_e[k]);
+    if (!arrived) continue;
+    const TextbookKf t = oracle_at(p, r, static_cast<std::int64_t>(k), received);
+    const double poi_f = f.state()(0) + f.state()(2), poi_t = t.x(0) + t.x(2);
+    const double sigma_t = std::sqrt(t.P(0, 0) + 2 * t.P(0, 2) + t.P(2, 2));
+    worst_sigma = std::max(worst_sigma, std::fabs(poi_f - poi_t) / sigma_t);
+    EXPECT_GE(f.covariance()(2, 2), t.P(2, 2) * (1.0 - 1e-9)) << "tick " << k;
+  }
+  std::printf("[ measured ] Larsen, tau_v = 7: worst POI departure from the oracle %.3g sigma\n", worst_sigma);
+  EXPECT_LT(worst_sigma, 0.05) << "Larsen's POI estimate departs from the oracle by " << worst_sigma << " sigma";
+}
+
+TEST(MultiRateKf, LarsenRefusesSeveralFramesInFlight) {
+  EstimatorParams p = base_params();
+  p.fusion = DelayedFusion::kLarsen;
+  p.tau_vision_s = 1e-3;  // = h_vision
+  try {
+    MultiRateKalmanFilter f(p);
+    FAIL() << "Larsen with tau_vision >= h_vision must be refused";
+  } catch (const ConfigError& e) {
+    const std::string w = e.what();
+    EXPECT_NE(w.find("estimator.tau_vision_s"), std::string::npos) << w;
+    EXPECT_NE(w.find("repropagate"), std::string::npos) << w;
+  }
+  p.fusion = DelayedFusion::kRepropagate;
+  p.tau_vision_s = 12e-3;
+  EXPECT_NO_THROW(MultiRateKalmanFilter f(p));
+}
+
+// Algorithm 4: b = z_e - z_v exactly when |z_e - z_v| > E.
+TEST(BiasCorrection, TriggersExactlyAboveThreshold) {
+  const double E = 0.5 * (5e-9 + 3.5e-6);
+  EXPECT_EQ(bias_correction(0.0, E, E), 0.0);
+  EXPECT_EQ(bias_correction(E, 0.0, E), 0.0);
+  const double above = std::nextafter(E, 1.0);
+  EXPECT_EQ(bias_correction(above, 0.0, E), above);
+  EXPECT_EQ(bias_correction(0.0, above, E), -above);
+  EXPECT_EQ(bias_correction(1e-4, 1e-4 + 1e-6, E), 0.0);
+  EXPECT_NEAR(bias_correction(1e-4, 1e-4 + 2e-6, E), -2e-6, 1e-18);
+  Rng rng(3);
+  for (int i = 0; i < 10000; ++i) {
+    const double ze = 1e-5 * rng.normal(), zv = 1e-5 * rng.normal();
+    const double b = bias_correction(ze, zv, E);
+    if (std::fabs(ze - zv) > E) {
+      EXPECT_EQ(b, ze - zv);
+    } else {
+      EXPECT_EQ(b, 0.0);
+    }
+  }
+}
+
+// In the filter, the persistent reading keeps the corrected offset, the
+// literal one corrects one Mode-3 sample, and both fire exactly when the
+// corrected encoder at s and the frame differ by more than E.
+TEST(BiasCorrection, FilterCountsAndPersistence) {
+  for (BiasHandling b : {BiasHandling::kThreshold, BiasHandling::kThresholdLiteral}) {
+    EstimatorParams p = base_params();
+    p.fusion = DelayedFusion::kLarsen;
+    p.bias = b;
+    const Recording r = record(p, 400, 16, 8, 7, 0, Eigen::Vector3d(0.0, 0.0, 20e-6));
+    MultiRateKalmanFilter f(p);
+    const double E = p.threshold_used_m();
+    double offset = 0.0;  // independent bookkeeping of the persistent offset
+    int expected = 0;
+    for (std::size_t k = 0; k < r.u.size(); ++k) {
+      for (const Frame& fr : r.frames) {
+        if (fr.release == static_cast<std::int64_t>(k)) {
+          f.push_vision({fr.capture * kH, fr.z});
+          const double ze = r.z_e[static_cast<std::size_t>(fr.capture)] - offset;
+          if (std::fabs(ze - fr.z) > E) {
+            ++expected;
+            if (b == BiasHandling::kThreshold) offset = r.z_e[static_cast<std::size_t>(fr.capture)] - fr.z;
+          }
+        }
+      }
+      f.tick(k > 0 ? r.u[k - 1] : 0.0, r.z_e[k]);
+    }
+    EXPECT_EQ(static_cast<int>(f.diagnostics().threshold_corrections), expected) << to_string(b);
+    if (b == BiasHandling::kThreshold) {
+      EXPECT_DOUBLE_EQ(f.encoder_offset_m(), offset);
+      // The offset is one frame's view of the die; the estimate follows the
+      // die (within a frame's noise), not the table.
+      EXPECT_NEAR(-f.encoder_offset_m(), 20e-6, 4 * p.sigma_vision_m);
+      EXPECT_NEAR(f.poi_position_m(), r.truth.back()(0) + 20e-6, 4 * p.sigma_vision_m);
+    } else {
+      // The literal reading corrects single samples that the following
+      // encoder updates pull back: the estimate stays nearer the table.
+      const double to_table = std::fabs(f.poi_position_m() - r.truth.back()(0));
+      const double to_die = std::fabs(f.poi_position_m() - r.truth.back()(0) - 20e-6);
+      EXPECT_LT(to_table, to_die);
+      EXPECT_GT(expected, 40);
+    }
+  }
+}
+
+// GIVEN the model holds WHEN 200 Monte Carlo runs of the augmented filter
+// THEN the average NEES lies in the 95 % chi-square band.
+TEST(MultiRateKf, AugmentedBiasNeesInsideChiSquareBand) {
+  EstimatorParams p = base_params();
+  p.gating = true;
+  const int runs = 200, ticks = 400, every = 25;
+  const int checkpoints = ticks / every;
+  std::vector<double> nees(static_cast<std::size_t>(checkpoints), 0.0);
+  for (int run = 0; run < runs; ++run) {
+    Rng rng(derive_seed(77, static_cast<std::uint64_t>(run)));
+    const Eigen::Vector3d x0(p.initial_position_sigma_m * rng.normal(),
+                             p.initial_velocity_sigma_m_per_s * rng.normal(), p.initial_bias_sigma_m * rng.normal());
+    const Recording r = record(p, ticks, derive_seed(78, static_cast<std::uint64_t>(run)), 8, 7, 0, x0);
+    MultiRateKalmanFilter f(p);
+    for (int k = 0; k < ticks; ++k) {
+      for (const Frame& fr : r.frames) {
+        if (fr.release == k) f.push_vision({fr.capture * kH, fr.z});
+      }
+      f.tick(k > 0 ? r.u[static_cast<std::size_t>(k - 1)] : 0.0, r.z_e[static_cast<std::size_t>(k)]);
+      if ((k + 1) % every == 0) {
+        const Eigen::Vector3d e = f.state() - r.truth[static_cast<std::size_t>(k)];
+        nees[static_cast<std::size_t>((k + 1) / every - 1)] += e.dot(f.covariance().ldlt().solve(e)) / runs;
+      }
+    }
+  }
+  const double lo = chi_square_quantile(0.025, 3.0 * runs) / runs;
+  const double hi = chi_square_quantile(0.975, 3.0 * runs) / runs;
+  int inside = 0;
+  double grand = 0.0;
+  for (int c = 0; c < checkpoints; ++c) {
+    inside += nees[static_cast<std::size_t>(c)] >= lo && nees[static_cast<std::size_t>(c)] <= hi;
+    grand += nees[static_cast<std::size_t>(c)] / checkpoints;
+    ASSERT_TRUE(std::isfinite(nees[static_cast<std::size_t>(c)]));
+  }
+  std::ostringstream os;
+  for (double n : nees) os << n << ' ';
+  std::printf("[ measured ] NEES over %d runs: %d of %d checkpoints in [%.3f, %.3f], grand mean %.3f\n", runs, inside,
+              checkpoints, lo, hi, grand);
+  EXPECT_GE(inside, checkpoints * 8 / 10) << "band [" << lo << ", " << hi << "], NEES: " << os.str();
+  const double glo = chi_square_quantile(0.025, 3.0 * runs * checkpoints) / (runs * checkpoints);
+  const double ghi = chi_square_quantile(0.975, 3.0 * runs * checkpoints) / (runs * checkpoints);
+  // Checkpoints of one run are correlated: widen the grand band by sqrt(checkpoints).
+  const double half = 0.5 * (ghi - glo) * std::sqrt(static_cast<double>(checkpoints));
+  EXPECT_NEAR(grand, 3.0, half) << "grand NEES " << grand;
+}
+
+// Bad samples are counted and never applied at the wrong time.
+TEST(MultiRateKf, RejectsBadSamplesAndCountsThem) {
+  EstimatorParams p = base_params();
+  p.gating = true;
+  const Recording r = record(p, 200, 17, 8, 7, 0, Eigen::Vector3d(0.0, 0.0, 5e-6));
+  MultiRateKalmanFilter f(p);
+  const int hist = p.history_ticks();
+  for (std::size_t k = 0; k < r.u.size(); ++k) {
+    f.tick(k > 0 ? r.u[k - 1] : 0.0, r.z_e[k]);
+  }
+  const Eigen::Vector3d x_before = f.state();
+  const std::int64_t k = f.current_tick();
+  f.push_vision({std::numeric_limits<double>::quiet_NaN(), 0.0});
+  f.push_vision({0.0, std::numeric_limits<double>::infinity()});
+  f.push_vision({static_cast<double>(k - hist - 5) * kH, 5e-6});  // older than the history
+  f.push_vision({static_cast<double>(k + 50) * kH, 5e-6});        // from the future
+  f.push_vision({static_cast<double>(k - 3) * kH, r.truth[static_cast<std::size_t>(k - 3)](0) + 5e-6 + 220e-6});  // neighbour
+  f.tick(r.u.back(), r.z_e.back());
+  const EstimatorDiagnostics& d = f.diagnostics();
+  EXPECT_EQ(d.frames_non_finite, 2u);
+  EXPECT_EQ(d.frames_too_old, 1u);
+  EXPECT_EQ(d.frames_from_future, 1u);
+  EXPECT_EQ(d.frames_gated, 1u);
+  EXPECT_EQ(d.frames_fused, 0u);
+  EXPECT_EQ(d.frames_received, 5u);
+  // Only the encoder moved the estimate: the bias is untouched.
+  EXPECT_EQ(f.state()(2), x_before(2));
+
+  // A duplicate capture tick and a frame of the previous die.
+  f.push_vision({static_cast<double>(k - 2) * kH, r.truth[static_cast<std::size_t>(k - 2)](0) + 5e-6});
+  f.tick(r.u.back(), r.z_e.back());
+  f.push_vision({static_cast<double>(k - 2) * kH, r.truth[static_cast<std::size_t>(k - 2)](0) + 5e-6});
+  f.start_new_die();
+  f.tick(r.u.back(), r.z_e.back());
+  EXPECT_EQ(f.diagnostics().frames_fused, 1u);
+  EXPECT_EQ(f.diagnostics().frames_stale_die, 1u);
+  f.push_vision({static_cast<double>(k - 2) * kH, 0.0});
+  f.tick(r.u.back(), r.z_e.back());
+  EXPECT_EQ(f.diagnostics().frames_stale_die, 2u);
+}
+
+TEST(MultiRateKf, LarsenRejectsFrameOverlappingAnotherFusion) {
+  EstimatorParams p = base_params();
+  p.fusion = DelayedFusion::kLarsen;
+  const Recording r = record(p, 100, 18, 8, 7, 0, Eigen::Vector3d::Zero());
+  MultiRateKalmanFilter f(p);
+  for (std::size_t k = 0; k < 60; ++k) f.tick(k > 0 ? r.u[k - 1] : 0.0, r.z_e[k]);
+  f.push_vision({50 * kH, r.truth[50](0)});  // fused at tick 60
+  f.tick(r.u[59], r.z_e[60]);
+  f.push_vision({45 * kH, r.truth[45](0)});  // in flight while tick 50's frame was fused
+  f.tick(r.u[60], r.z_e[61]);
+  EXPECT_EQ(f.diagnostics().frames_fused, 1u);
+  EXPECT_EQ(f.diagnostics().frames_out_of_order, 1u);
+}
+
+// A missing encoder sample is a prediction only; a missing camera degrades to
+// encoder-only and says so.
+TEST(MultiRateKf, MissingSensorsDegrade) {
+  EstimatorParams p = base_params();
+  const Recording r = record(p, 400, 19, 8, 7, 0, Eigen::Vector3d(0.0, 0.0, 5e-6));
+  MultiRateKalmanFilter f(p);
+  for (std::size_t k = 0; k < r.u.size(); ++k) {
+    const bool enc_ok = k % 10 != 5;
+    if (k < 200) {
+      for (const Frame& fr : r.frames) {
+        if (fr.release == static_cast<std::int64_t>(k)) f.push_vision({fr.capture * kH, fr.z});
+      }
+    }
+    f.tick(k > 0 ? r.u[k - 1] : 0.0, enc_ok ? r.z_e[k] : std::numeric_limits<double>::quiet_NaN());
+    ASSERT_TRUE(f.state().allFinite()) << "tick " << k;
+    if (k == 150) {
+      EXPECT_FALSE(f.diagnostics().vision_lost);
+    }
+  }
+  EXPECT_TRUE(f.diagnostics().vision_lost);
+  EXPECT_EQ(f.diagnostics().encoder_missing, 40u);
+  EXPECT_NEAR(f.table_position_m(), r.truth.back()(0), 1e-7);
+  EXPECT_NEAR(f.poi_offset_m(), 5e-6, 4 * p.sigma_vision_m / std::sqrt(24.0));
+}
+
+// GIVEN a die that slips by 12 um mid-iteration WHEN slip detection is on THEN
+// the estimate follows it; with it off the filter stays stuck near the old offset.
+TEST(MultiRateKf, SlipDetectionFollowsASlippingDie) {
+  EstimatorParams p = base_params();
+  p.gating = true;
+  const int ticks = 400, slip_tick = 160;
+  double err_on = 0.0, err_off = 0.0;
+  for (bool on : {true, false}) {
+    p.slip_detection = on;
+    Recording r = record(p, ticks, 20, 8, 7, 0, Eigen::Vector3d(0.0, 0.0, 5e-6));
+    for (Frame& fr : r.frames) {
+      if (fr.capture >= slip_tick) fr.z += 12e-6;
+    }
+    MultiRateKalmanFilter f(p);
+    for (int k = 0; k < ticks; ++k) {
+      for (const Frame& fr : r.frames) {
+        if (fr.release == k) f.push_vision({fr.capture * kH, fr.z});
+      }
+      f.tick(k > 0 ? r.u[static_cast<std::size_t>(k - 1)] : 0.0, r.z_e[static_cast<std::size_t>(k)]);
+    }
+    (on ? err_on : err_off) = std::fabs(f.poi_offset_m() - 17e-6);
+    if (on) {
+      EXPECT_GE(f.diagnostics().slip_alarms, 1u);
+    }
+  }
+  EXPECT_LT(err_on, 2.0e-6) << "with detection";
+  EXPECT_GT(err_off, 3.0e-6) << "without detection";
+}
+
+TEST(MultiRateKf, ValidateNamesTheField) {
+  EstimatorParams p = base_params();
+  p.sigma_vision_m = -1.0;
+  try {
+    p.validate();
+    FAIL();
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("estimator.sigma_vision_m = -1"), std::string::npos) << e.what();
+  }
+  p = base_params();
+  p.gate_probability = 1.0;
+  EXPECT_THROW(p.validate(), ConfigError);
+  p = base_params();
+  p.history_s = 1e-4;
+  EXPECT_THROW(p.validate(), ConfigError);
+}
