@@ -1,0 +1,76 @@
+// Basis-function iterative learning control of the feedforward
+// (seed 000, eq. 22-28; van de Wijdeven & Bosgra 2010).
+//
+//   ff_j = psi_j theta_j,   psi = [r''', r'', r', sign(r'), r, 1]      (eq. 22-25)
+//   theta = [k_j, k_a, k_v, k_C, k_s, k_so]^T;  k_C = 0 as in the seed.
+//
+// The seed's eq. 26-28 carry typos (its Q_filter is the identity).  With the
+// measured error e_j = z_hat - r (eq. 21), Phi = J psi_j and a lifted
+// process sensitivity J = P (1 + C P)^-1, the norm-optimal update minimises
+// ||e_j + Phi dtheta||^2_We + ||dtheta||^2_Wdtheta:
+//
+//   theta_{j+1} = theta_j - (Phi^T We Phi + Wdtheta)^-1 Phi^T We e_j.
+//
+// Phi is built by simulating the sampled closed loop (ZOH plant and the PID,
+// the estimator taken as exact, which it is to the encoder's nanometres) on
+// each basis column: O(N) per column, never an N x N matrix.  The model is
+// linear: the PID's output and integral limits are left out of it.  We = I and
+// Wdtheta = diag(lambda_i (Phi^T Phi)_ii): the regularisation is relative, so
+// it has no units and does not depend on the size of a basis signal (a scalar
+// weight on We would cancel against it, so there is none).
+#pragma once
+
+#include <Eigen/Dense>
+#include <string>
+#include <vector>
+
+#include "poi_motion/control/pid.hpp"
+#include "poi_motion/model.hpp"
+
+namespace poi_motion {
+
+struct BasisIlcParams {
+  bool enabled = true;                  //!< learn between iterations
+  double reg_jerk = 1e-3;               //!< relative Wdtheta of k_j, >= 0
+  double reg_acceleration = 1e-6;       //!< relative Wdtheta of k_a, >= 0
+  double reg_velocity = 1e-6;           //!< relative Wdtheta of k_v, >= 0
+  double reg_position = 1.0;            //!< relative Wdtheta of k_s, >= 0
+  double reg_offset = 1.0;              //!< relative Wdtheta of k_so, >= 0
+  bool learn_coulomb = false;           //!< learn k_C (the seed fixes k_C = 0)
+
+  void validate(const std::string& prefix = "ilc") const;
+};
+
+class BasisFunctionIlc {
+ public:
+  static constexpr int kBasis = 6;
+  using Theta = Eigen::Matrix<double, kBasis, 1>;
+  using Psi = Eigen::Matrix<double, kBasis, 1>;
+
+  //! Not real-time safe.  Throws ConfigError on bad parameters.
+  BasisFunctionIlc(const BasisIlcParams& params, const DiscreteMassDamper& plant, const PidGains& gains);
+
+  //! Real-time safe.  The basis row psi_k of eq. 24 from r and its derivatives.
+  static Psi basis(double r_m, double v_m_per_s, double a_m_per_s2, double j_m_per_s3);
+  //! Real-time safe.  ff = psi theta [N].
+  double feedforward(const Psi& psi) const { return psi.dot(theta_); }
+
+  //! Not real-time safe.  One learning step from a finished iteration: the
+  //! basis rows and the error e = z_hat - r at every tick of it.
+  void learn(const std::vector<Psi>& psi, const std::vector<double>& error_m);
+
+  //! Not real-time safe.  Phi = J psi by closed-loop simulation (N x 6).
+  Eigen::MatrixXd lifted_response(const std::vector<Psi>& psi) const;
+
+  const Theta& theta() const { return theta_; }
+  void set_theta(const Theta& t) { theta_ = t; }
+  const BasisIlcParams& params() const { return p_; }
+
+ private:
+  BasisIlcParams p_;
+  DiscreteMassDamper plant_;
+  PidGains gains_;
+  Theta theta_ = Theta::Zero();
+};
+
+}  // namespace poi_motion
