@@ -1,0 +1,78 @@
+# Scenario 2 of the first seed (Jugade et al., section VII), h_vision = 8 ms.
+# Every key names its unit; README.md lists each key with its range.
+name: "Scenario 2, h_vision = 8 ms"
+seed: 1                       # Monte Carlo runs use seed, seed+1, ...
+
+dies:
+  offsets_um: [0, -5, -10, -15, -20]   # Delta_i: die i sits at -(i-1)*pitch + Delta_i
+  pitch_um: 220               # 200 um die + 20 um gap
+  target_um: 220              # where the die under the camera must end
+  iteration_ms: 50            # one die per iteration
+
+sensors:
+  h_encoder_ms: 0.125         # 8 kHz encoder, the base period
+  h_vision_ms: 8
+  tau_vision_ms: 0.875        # vision processing delay (tau_v = 7 samples)
+  tau_vision_jitter_ms: 0     # extra delay, uniform in [0, jitter], per frame
+  sigma_encoder_nm: 5         # seed's encoder noise
+  encoder_resolution_nm: 0    # quantisation step; 0 = none
+  sigma_vision_um: 3.5        # seed's vision noise, independent per frame
+  frame_drop_probability: 0
+  outlier_probability: 0      # localiser reports a neighbouring die (+-pitch)
+
+disturbances:
+  slips: []                   # e.g. [{die: 3, time_ms: 120, amount_um: 5}]
+
+plant:
+  # The seed gives no numbers.  A light wafer-table axis: 4 kg moving mass
+  # and 40 N s/m viscous damping (a 0.1 s mechanical time constant).  The
+  # 220 um move below needs about 32 N peak.
+  mass_kg: 4.0
+  damping_n_s_per_m: 40.0
+  force_noise_n: 0.02         # eq. 17's sigma: process force noise [N]
+
+estimator:
+  fusion: repropagate         # repropagate | larsen
+  bias: augmented             # augmented | threshold | threshold_literal | none
+  gating: true
+  gate_probability: 0.9999    # chi-square(1) gate, 3.9 sigma
+  initial_position_sigma_um: 1
+  initial_velocity_sigma_mm_per_s: 1
+  initial_bias_sigma_um: 25   # first die: its offset is unknown until a frame arrives
+  die_change_sigma_um: 25     # re-open of the offset when the camera moves on
+  bias_random_walk_um_per_sqrt_s: 0
+  slip_detection: true        # CUSUM on the vision innovations
+  cusum_drift: 0.5
+  cusum_threshold: 8
+  cusum_clip: 3
+  slip_reopen_sigma_um: 10
+
+controller:
+  # PID of eq. 20 on e = z_hat - r: about 200 Hz crossover on the 4 kg mass
+  # with ~45 deg phase margin after the sample delay and the filters.
+  kp_n_per_m: 2.16e6
+  ki_n_per_m_s: 2.7e8
+  kd_n_s_per_m: 4725
+  derivative_cutoff_hz: 2000
+  integral_limit_n: 20
+  force_limit_n: 200
+
+trajectory:
+  # 220 um in 11.5 ms: acceleration-limited, velocity limit not reached.
+  v_max_mm_per_s: 40
+  a_max_m_per_s2: 8
+  j_max_m_per_s3: 8000
+
+ilc:
+  enabled: true               # basis-function ILC between iterations (eq. 22-28)
+  reg_jerk: 1.0e-3            # relative W_dtheta per basis function
+  reg_acceleration: 1.0e-6
+  reg_velocity: 1.0e-6
+  reg_position: 1.0
+  reg_offset: 1.0
+  learn_coulomb: false        # k_C = 0 as in the seed
+
+seed_table1:                  # the seed's Table I for this setting (single runs)
+  sse_um: [0.300, 0.777, 0.539, 0.181, 1.016]
+  mae_um: [0.035, 2.393, 4.455, 6.434, 7.816]
+  st_ms: [17.63, 36.25, 39.13, 45.13, 47.38]

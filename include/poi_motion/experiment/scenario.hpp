@@ -1,0 +1,76 @@
+// Scenario files (YAML) of the single-process closed loop.  Every key names
+// its unit (um, nm, ms, ...); the struct holds SI values.  A malformed or
+// out-of-range file is refused with a ConfigError naming the key path, the
+// value and the accepted range; unknown keys are refused too (typos).
+// Not real-time safe.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "poi_motion/control/basis_ilc.hpp"
+#include "poi_motion/control/pid.hpp"
+#include "poi_motion/control/trajectory.hpp"
+#include "poi_motion/estimation/multirate_kf.hpp"
+#include "poi_motion/model.hpp"
+
+namespace poi_motion {
+
+//! A die that slips on the table: its offset changes by amount_m at time_s.
+struct SlipEvent {
+  int die = 1;            //!< 1-based die index
+  double time_s = 0.0;    //!< from the start of the run [s]
+  double amount_m = 0.0;  //!< change of the die's offset [m]
+};
+
+//! The seed's Table I row for this setting, printed beside our figures.
+struct SeedTable {
+  std::vector<double> sse_m, mae_m, st_s;
+  bool present() const { return !sse_m.empty(); }
+};
+
+struct Scenario {
+  std::string name = "unnamed";
+  std::string source = "<memory>";       //!< file it came from
+  std::uint64_t seed = 1;
+
+  // Die layout: die i sits at -(i-1) pitch + offset_i in the table frame.
+  std::vector<double> offsets_m = {20e-6, 15e-6, 10e-6, 5e-6, 0.0};
+  double pitch_m = 220e-6;
+  double target_m = 220e-6;
+  double iteration_s = 0.05;
+
+  // Sensors (the true machine).
+  double h_encoder_s = 125e-6;
+  double h_vision_s = 1e-3;
+  double tau_vision_s = 0.875e-3;
+  double tau_vision_jitter_s = 0.0;      //!< extra delay, uniform in [0, jitter] per frame
+  double sigma_encoder_m = 5e-9;
+  double encoder_resolution_m = 0.0;     //!< quantisation step, 0 = none
+  double sigma_vision_m = 3.5e-6;
+  double frame_drop_probability = 0.0;
+  double outlier_probability = 0.0;      //!< localiser reports a neighbouring die
+  std::vector<SlipEvent> slips;
+
+  MassDamperParams plant;                //!< the true plant (and the filter's model)
+  double force_noise_n = 0.02;           //!< process force noise on the true plant [N]
+
+  EstimatorParams estimator;             //!< sensor fields are filled from the above
+  PidGains pid;
+  JerkLimits trajectory;
+  BasisIlcParams ilc;
+  SeedTable seed_table;
+
+  int ticks_per_iteration() const;
+  int total_ticks() const { return ticks_per_iteration() * static_cast<int>(offsets_m.size()); }
+  //! Throws ConfigError naming the key.
+  void validate() const;
+};
+
+//! Parses YAML text; `source` names it in error messages.
+Scenario parse_scenario(const std::string& yaml_text, const std::string& source = "<string>");
+//! Reads and parses a file.  Throws ConfigError (bad content) or std::runtime_error (unreadable).
+Scenario load_scenario(const std::string& path);
+
+}  // namespace poi_motion

@@ -1,0 +1,315 @@
+// poi_run: the single-process closed loop of poi_motion.
+//
+//   poi_run [scenario.yaml] [--seed S] [--seeds N] [--compare] [--json]
+//           [--csv FILE] [--print-model]
+//
+// Runs the scenario once (seed S) and prints the per-die table beside the
+// seed's Table I; with --seeds N also N Monte Carlo noise seeds (S, S+1, ...)
+// with mean, median and 95th percentile.  --compare adds the paper-faithful
+// estimator (Larsen + Algorithm 4, persistent) and the encoder-only one.
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "poi_motion/experiment/closed_loop.hpp"
+#include "poi_motion/experiment/scenario.hpp"
+#include "poi_motion/statistics.hpp"
+#include "poi_motion/validation.hpp"
+
+using namespace poi_motion;
+
+namespace {
+
+struct Variant {
+  std::string label;
+  Scenario sc;
+};
+
+struct DieStats {
+  Summary sse, mae, st;
+  double offset_err_mean = 0.0, offset_err_std = 0.0, offset_sigma_pred = 0.0;
+};
+
+struct VariantResult {
+  Variant v;
+  RunResult single;
+  std::vector<DieStats> mc;  // empty without --seeds
+  int seeds = 0;
+};
+
+std::string fmt(double x, int prec = 3) {
+  if (std::isnan(x)) return "never";
+  if (std::isinf(x)) return "never";
+  char b[64];
+  std::snprintf(b, sizeof(b), "%.*f", prec, x);
+  return b;
+}
+
+std::string json_num(double x) {
+  if (!std::isfinite(x)) return "null";
+  char b[64];
+  std::snprintf(b, sizeof(b), "%.9g", x);
+  return b;
+}
+
+void usage() {
+  std::fprintf(stderr,
+               "usage: poi_run [scenario.yaml] [--seed S] [--seeds N] [--compare] [--json] [--csv FILE] "
+               "[--print-model]\n");
+}
+
+std::vector<DieStats> monte_carlo(const Scenario& sc, std::uint64_t seed0, int n) {
+  const std::size_t nd = sc.offsets_m.size();
+  std::vector<std::vector<double>> sse(nd), mae(nd), st(nd), oe(nd), os(nd);
+  for (int i = 0; i < n; ++i) {
+    RunOptions o;
+    o.seed = seed0 + static_cast<std::uint64_t>(i);
+    const RunResult r = run_closed_loop(sc, o);
+    for (std::size_t d = 0; d < nd; ++d) {
+      sse[d].push_back(r.dies[d].sse_m * 1e6);
+      mae[d].push_back(r.dies[d].mae_m * 1e6);
+      st[d].push_back(r.dies[d].st_s * 1e3);
+      oe[d].push_back(r.dies[d].offset_error_end_m * 1e6);
+      os[d].push_back(r.dies[d].offset_sigma_end_m * 1e6);
+    }
+  }
+  std::vector<DieStats> out(nd);
+  for (std::size_t d = 0; d < nd; ++d) {
+    out[d].sse = summarize(sse[d]);
+    out[d].mae = summarize(mae[d]);
+    out[d].st = summarize(st[d]);
+    out[d].offset_err_mean = mean(oe[d]);
+    out[d].offset_err_std = stddev(oe[d]);
+    out[d].offset_sigma_pred = mean(os[d]);
+  }
+  return out;
+}
+
+void print_single(const VariantResult& vr, std::uint64_t seed) {
+  const Scenario& sc = vr.v.sc;
+  const bool st = sc.seed_table.present();
+  std::printf("\n[%s] single run, seed %llu   (%s)\n", vr.v.label.c_str(), static_cast<unsigned long long>(seed),
+              sc.estimator.to_string().c_str());
+  std::printf("  die  offset_um |  SSE_um %s|  MAE_um %s|   ST_ms %s| frames\n", st ? " seed_T1 " : "",
+              st ? " seed_T1 " : "", st ? " seed_T1 " : "");
+  for (std::size_t d = 0; d < vr.single.dies.size(); ++d) {
+    const DieMetrics& m = vr.single.dies[d];
+    std::printf("  %3d  %9.3f | %7s %s| %7s %s| %7s %s| %6d\n", m.die, m.offset_m * 1e6, fmt(m.sse_m * 1e6).c_str(),
+                st ? (fmt(sc.seed_table.sse_m[d] * 1e6) + "   ").c_str() : "", fmt(m.mae_m * 1e6).c_str(),
+                st ? (fmt(sc.seed_table.mae_m[d] * 1e6) + "   ").c_str() : "", fmt(m.st_s * 1e3, 2).c_str(),
+                st ? (fmt(sc.seed_table.st_s[d] * 1e3, 2) + "    ").c_str() : "", m.frames_fused);
+  }
+  const EstimatorDiagnostics& g = vr.single.diagnostics;
+  std::printf("  frames: %llu received, %llu fused, %llu gated, %llu stale, %llu too old; slip alarms %llu; "
+              "Algorithm-4 corrections %llu; mean NIS %.3f\n",
+              static_cast<unsigned long long>(g.frames_received), static_cast<unsigned long long>(g.frames_fused),
+              static_cast<unsigned long long>(g.frames_gated), static_cast<unsigned long long>(g.frames_stale_die),
+              static_cast<unsigned long long>(g.frames_too_old), static_cast<unsigned long long>(g.slip_alarms),
+              static_cast<unsigned long long>(g.threshold_corrections),
+              g.frames_fused ? g.nis_sum / static_cast<double>(g.frames_fused) : 0.0);
+}
+
+void print_mc(const VariantResult& vr, std::uint64_t seed0) {
+  std::printf("\n[%s] Monte Carlo, %d seeds (%llu..%llu)\n", vr.v.label.c_str(), vr.seeds,
+              static_cast<unsigned long long>(seed0), static_cast<unsigned long long>(seed0 + vr.seeds - 1));
+  std::printf("  die | SSE_um  mean  median   p95 | MAE_um  mean  median   p95 |  ST_ms median    p95  never%% |"
+              " offset_err_um  std  pred_sigma\n");
+  for (std::size_t d = 0; d < vr.mc.size(); ++d) {
+    const DieStats& s = vr.mc[d];
+    std::printf("  %3zu |       %6s %6s %6s |       %6s %6s %6s |       %6s %6s %6.1f |  %6s  %6s %6s\n", d + 1,
+                fmt(s.sse.mean).c_str(), fmt(s.sse.median).c_str(), fmt(s.sse.p95).c_str(), fmt(s.mae.mean).c_str(),
+                fmt(s.mae.median).c_str(), fmt(s.mae.p95).c_str(), fmt(s.st.median, 2).c_str(),
+                fmt(s.st.p95, 2).c_str(), 100.0 * s.st.never_share, fmt(s.offset_err_mean).c_str(),
+                fmt(s.offset_err_std).c_str(), fmt(s.offset_sigma_pred).c_str());
+  }
+}
+
+std::string summary_json(const Summary& s) {
+  std::ostringstream o;
+  o << "{\"mean\":" << json_num(s.mean) << ",\"median\":" << json_num(s.median) << ",\"p95\":" << json_num(s.p95)
+    << ",\"std\":" << json_num(s.stddev) << ",\"never_share\":" << json_num(s.never_share) << ",\"n\":" << s.n << "}";
+  return o.str();
+}
+
+void print_json(const std::vector<VariantResult>& all, const Scenario& base, std::uint64_t seed) {
+  std::ostringstream o;
+  o << "{\"scenario\":\"" << base.name << "\",\"source\":\"" << base.source << "\",\"seed\":" << seed
+    << ",\"h_vision_ms\":" << json_num(base.h_vision_s * 1e3) << ",\"tau_vision_ms\":" << json_num(base.tau_vision_s * 1e3)
+    << ",\"variants\":[";
+  for (std::size_t i = 0; i < all.size(); ++i) {
+    const VariantResult& vr = all[i];
+    o << (i ? "," : "") << "{\"label\":\"" << vr.v.label << "\",\"fusion\":\"" << to_string(vr.v.sc.estimator.fusion)
+      << "\",\"bias\":\"" << to_string(vr.v.sc.estimator.bias) << "\",\"single\":[";
+    for (std::size_t d = 0; d < vr.single.dies.size(); ++d) {
+      const DieMetrics& m = vr.single.dies[d];
+      o << (d ? "," : "") << "{\"die\":" << m.die << ",\"offset_um\":" << json_num(m.offset_m * 1e6)
+        << ",\"sse_um\":" << json_num(m.sse_m * 1e6) << ",\"mae_um\":" << json_num(m.mae_m * 1e6)
+        << ",\"st_ms\":" << json_num(m.st_s * 1e3) << ",\"frames_fused\":" << m.frames_fused << "}";
+    }
+    o << "],\"diagnostics\":{\"frames_received\":" << vr.single.diagnostics.frames_received
+      << ",\"frames_fused\":" << vr.single.diagnostics.frames_fused
+      << ",\"frames_gated\":" << vr.single.diagnostics.frames_gated
+      << ",\"frames_stale_die\":" << vr.single.diagnostics.frames_stale_die
+      << ",\"frames_too_old\":" << vr.single.diagnostics.frames_too_old
+      << ",\"slip_alarms\":" << vr.single.diagnostics.slip_alarms << "}";
+    o << ",\"mc_seeds\":" << vr.seeds << ",\"mc\":[";
+    for (std::size_t d = 0; d < vr.mc.size(); ++d) {
+      const DieStats& s = vr.mc[d];
+      o << (d ? "," : "") << "{\"die\":" << d + 1 << ",\"sse_um\":" << summary_json(s.sse)
+        << ",\"mae_um\":" << summary_json(s.mae) << ",\"st_ms\":" << summary_json(s.st)
+        << ",\"offset_error_mean_um\":" << json_num(s.offset_err_mean)
+        << ",\"offset_error_std_um\":" << json_num(s.offset_err_std)
+        << ",\"offset_sigma_predicted_um\":" << json_num(s.offset_sigma_pred) << "}";
+    }
+    o << "]}";
+  }
+  o << "]}";
+  std::cout << o.str() << std::endl;
+}
+
+void write_csv(const std::string& path, const RunResult& r) {
+  std::ofstream f(path);
+  if (!f) throw std::runtime_error("cannot write CSV '" + path + "'");
+  f.precision(12);
+  f << "t_s,die,z_true_m,z_hat_m,z_encoder_die_m,vision_m,vision_capture_s,r_m,u_n,ff_n,offset_hat_m,"
+       "offset_sigma_m,mode\n";
+  for (const TickRecord& t : r.series) {
+    f << t.t_s << ',' << t.die << ',' << t.z_true_m << ',' << t.z_hat_m << ',' << t.z_encoder_die_m << ',';
+    if (std::isfinite(t.vision_m)) f << t.vision_m;
+    f << ',';
+    if (std::isfinite(t.vision_capture_s)) f << t.vision_capture_s;
+    f << ',' << t.r_m << ',' << t.u_n << ',' << t.ff_n << ',' << t.offset_hat_m << ',' << t.offset_sigma_m << ','
+      << t.mode << '\n';
+  }
+}
+
+void print_model(const Scenario& sc) {
+  const DiscreteMassDamper d = discretize(sc.plant, sc.h_encoder_s);
+  const Eigen::Matrix2d Q = process_noise(d, sc.force_noise_n);
+  std::printf("{\"mass_kg\":%.17g,\"damping_n_s_per_m\":%.17g,\"h_s\":%.17g,\"sigma_force_n\":%.17g,", sc.plant.mass_kg,
+              sc.plant.damping_n_s_per_m, d.h_s, sc.force_noise_n);
+  std::printf("\"F\":[[%.17g,%.17g],[%.17g,%.17g]],\"G\":[%.17g,%.17g],", d.F(0, 0), d.F(0, 1), d.F(1, 0), d.F(1, 1),
+              d.G(0), d.G(1));
+  std::printf("\"Q\":[[%.17g,%.17g],[%.17g,%.17g]]}\n", Q(0, 0), Q(0, 1), Q(1, 0), Q(1, 1));
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string path = "config/scenario1_hv1.yaml";
+  std::string csv;
+  int seeds = 0;
+  long long seed_arg = -1;
+  bool compare = false, json = false, model = false;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto need = [&](const char* what) -> std::string {
+      if (i + 1 >= argc) {
+        std::fprintf(stderr, "poi_run: %s needs a value\n", what);
+        std::exit(2);
+      }
+      return argv[++i];
+    };
+    try {
+      if (a == "--seeds") {
+        seeds = std::stoi(need("--seeds"));
+        require(seeds >= 0 && seeds <= 1000000, "--seeds", seeds, "must lie in [0, 1000000]");
+      } else if (a == "--seed") {
+        seed_arg = std::stoll(need("--seed"));
+        require(seed_arg >= 0, "--seed", static_cast<double>(seed_arg), "must be >= 0");
+      } else if (a == "--csv") {
+        csv = need("--csv");
+      } else if (a == "--compare") {
+        compare = true;
+      } else if (a == "--json") {
+        json = true;
+      } else if (a == "--print-model") {
+        model = true;
+      } else if (a == "-h" || a == "--help") {
+        usage();
+        return 0;
+      } else if (!a.empty() && a[0] == '-') {
+        std::fprintf(stderr, "poi_run: unknown option '%s'\n", a.c_str());
+        usage();
+        return 2;
+      } else {
+        path = a;
+      }
+    } catch (const std::logic_error& e) {
+      std::fprintf(stderr, "poi_run: bad value for %s: %s\n", a.c_str(), e.what());
+      return 2;
+    }
+  }
+
+  try {
+    const Scenario base = load_scenario(path);
+    if (model) {
+      print_model(base);
+      return 0;
+    }
+    const std::uint64_t seed = seed_arg >= 0 ? static_cast<std::uint64_t>(seed_arg) : base.seed;
+    std::vector<Variant> variants{{"configured: " + std::string(to_string(base.estimator.fusion)) + " + " +
+                                       to_string(base.estimator.bias),
+                                   base}};
+    if (compare) {
+      Variant paper{"paper-faithful: larsen + threshold (Algorithm 4, persistent)", base};
+      paper.sc.estimator.fusion = DelayedFusion::kLarsen;
+      paper.sc.estimator.bias = BiasHandling::kThreshold;
+      paper.sc.estimator.gating = false;
+      Variant literal{"paper-literal: larsen + threshold_literal (one Mode-3 sample)", base};
+      literal.sc.estimator.fusion = DelayedFusion::kLarsen;
+      literal.sc.estimator.bias = BiasHandling::kThresholdLiteral;
+      literal.sc.estimator.gating = false;
+      Variant enc{"encoder-only: bias none", base};
+      enc.sc.estimator.bias = BiasHandling::kNone;
+      enc.sc.estimator.gating = false;
+      variants.push_back(paper);
+      variants.push_back(literal);
+      variants.push_back(enc);
+    }
+    std::vector<VariantResult> all;
+    for (const Variant& v : variants) {
+      VariantResult vr{v, {}, {}, seeds};
+      try {
+        v.sc.validate();
+      } catch (const ConfigError& e) {
+        std::fprintf(stderr, "poi_run: variant '%s' skipped: %s\n", v.label.c_str(), e.what());
+        continue;
+      }
+      RunOptions o;
+      o.seed = seed;
+      o.record_series = !csv.empty() && all.empty();
+      vr.single = run_closed_loop(v.sc, o);
+      if (seeds > 0) vr.mc = monte_carlo(v.sc, seed, seeds);
+      all.push_back(std::move(vr));
+    }
+    if (!csv.empty() && !all.empty()) write_csv(csv, all.front().single);
+    if (json) {
+      print_json(all, base, seed);
+      return 0;
+    }
+    std::printf("%s  (%s)\n", base.name.c_str(), base.source.c_str());
+    std::printf("h_encoder = %.3f ms, h_vision = %.3f ms, tau_vision = %.3f ms, sigma_vision = %.2f um, %zu dies, "
+                "%.0f ms per iteration\n",
+                base.h_encoder_s * 1e3, base.h_vision_s * 1e3, base.tau_vision_s * 1e3, base.sigma_vision_m * 1e6,
+                base.offsets_m.size(), base.iteration_s * 1e3);
+    for (const VariantResult& vr : all) {
+      print_single(vr, seed);
+      if (seeds > 0) print_mc(vr, seed);
+    }
+    if (!csv.empty()) std::printf("\ntime series of '%s' written to %s\n", all.front().v.label.c_str(), csv.c_str());
+    return 0;
+  } catch (const ConfigError& e) {
+    std::fprintf(stderr, "poi_run: %s\n", e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "poi_run: %s\n", e.what());
+    return 1;
+  }
+}

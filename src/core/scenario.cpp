@@ -1,0 +1,318 @@
+#include "poi_motion/experiment/scenario.hpp"
+
+#include <yaml-cpp/yaml.h>
+
+#include <cmath>
+#include <fstream>
+#include <limits>
+#include <set>
+#include <sstream>
+
+#include "poi_motion/validation.hpp"
+
+namespace poi_motion {
+
+namespace {
+
+//! One mapping of the file: typed reads by key with unit scale and range,
+//! and a check that no key was left unread (a typo is an error, not a default).
+class Section {
+ public:
+  Section(const YAML::Node& node, std::string path) : node_(node), path_(std::move(path)) {
+    if (node_ && !node_.IsNull() && !node_.IsMap()) {
+      throw ConfigError(where() + ": must be a mapping of key: value");
+    }
+  }
+
+  std::string key_path(const std::string& key) const { return path_.empty() ? key : path_ + "." + key; }
+
+  bool has(const std::string& key) const { return node_ && node_.IsMap() && node_[key]; }
+
+  static bool present(const YAML::Node& v) { return v.IsDefined() && !v.IsNull(); }
+
+  YAML::Node get(const std::string& key) {
+    used_.insert(key);
+    return has(key) ? node_[key] : YAML::Node();
+  }
+
+  //! A number in file units, returned times `scale` (to SI); range in file units.
+  double number(const std::string& key, double default_si, double scale, double lo, double hi) {
+    const YAML::Node v = get(key);
+    if (!present(v)) return default_si;
+    double x;
+    try {
+      x = v.as<double>();
+    } catch (const YAML::Exception&) {
+      throw ConfigError(key_path(key) + " = '" + scalar_text(v) + "': must be a number in [" +
+                        format_value(lo) + ", " + format_value(hi) + "]");
+    }
+    require(std::isfinite(x) && x >= lo && x <= hi, key_path(key), x,
+            "must lie in [" + format_value(lo) + ", " + format_value(hi) + "]");
+    return x * scale;
+  }
+
+  //! A whole number in [lo, hi].
+  double integer(const std::string& key, double def, double lo, double hi) {
+    const double x = number(key, def, 1.0, lo, hi);
+    require(x == std::floor(x), key_path(key), x, "must be a whole number");
+    return x;
+  }
+
+  bool boolean(const std::string& key, bool def) {
+    const YAML::Node v = get(key);
+    if (!present(v)) return def;
+    try {
+      return v.as<bool>();
+    } catch (const YAML::Exception&) {
+      throw ConfigError(key_path(key) + " = '" + scalar_text(v) + "': must be true or false");
+    }
+  }
+
+  std::string text(const std::string& key, const std::string& def) {
+    const YAML::Node v = get(key);
+    if (!present(v)) return def;
+    if (!v.IsScalar()) throw ConfigError(key_path(key) + ": must be a string");
+    return v.as<std::string>();
+  }
+
+  std::vector<double> numbers(const std::string& key, const std::vector<double>& def, double scale, double lo,
+                              double hi, std::size_t min_len, std::size_t max_len) {
+    const YAML::Node v = get(key);
+    if (!present(v)) return def;
+    if (!v.IsSequence()) throw ConfigError(key_path(key) + ": must be a list of numbers");
+    require(v.size() >= min_len && v.size() <= max_len, key_path(key) + " (length)", static_cast<double>(v.size()),
+            "must have between " + std::to_string(min_len) + " and " + std::to_string(max_len) + " entries");
+    std::vector<double> out;
+    for (std::size_t i = 0; i < v.size(); ++i) {
+      const std::string kp = key_path(key) + "[" + std::to_string(i) + "]";
+      double x;
+      try {
+        x = v[i].as<double>();
+      } catch (const YAML::Exception&) {
+        throw ConfigError(kp + " = '" + scalar_text(v[i]) + "': must be a number");
+      }
+      require(std::isfinite(x) && x >= lo && x <= hi, kp, x,
+              "must lie in [" + format_value(lo) + ", " + format_value(hi) + "]");
+      out.push_back(x * scale);
+    }
+    return out;
+  }
+
+  void finish() const {
+    if (!node_ || !node_.IsMap()) return;
+    for (const auto& kv : node_) {
+      const std::string k = kv.first.as<std::string>();
+      if (!used_.count(k)) {
+        std::string accepted;
+        for (const auto& u : used_) accepted += (accepted.empty() ? "" : ", ") + u;
+        throw ConfigError("unknown key '" + key_path(k) + "' (accepted here: " + accepted + ")");
+      }
+    }
+  }
+
+ private:
+  std::string where() const { return path_.empty() ? "<top level>" : path_; }
+  static std::string scalar_text(const YAML::Node& v) {
+    if (v.IsScalar()) return v.Scalar();
+    std::ostringstream os;
+    os << v;
+    return os.str();
+  }
+
+  YAML::Node node_;
+  std::string path_;
+  std::set<std::string> used_;
+};
+
+}  // namespace
+
+int Scenario::ticks_per_iteration() const {
+  return static_cast<int>(std::llround(iteration_s / h_encoder_s));
+}
+
+void Scenario::validate() const {
+  require(!offsets_m.empty(), "dies.offsets_um (length)", 0.0, "must list at least one die");
+  require_positive("dies.pitch_um", pitch_m);
+  require_positive("dies.iteration_ms", iteration_s);
+  require_positive("sensors.h_encoder_ms", h_encoder_s);
+  require(iteration_s / h_encoder_s * static_cast<double>(offsets_m.size()) <= 1e9, "dies.iteration_ms",
+          iteration_s * 1e3, "gives more than 1e9 ticks in the run (iterations x dies / h_encoder)");
+  require(std::fabs(iteration_s / h_encoder_s - ticks_per_iteration()) < 1e-6, "dies.iteration_ms",
+          iteration_s * 1e3, "must be a whole number of encoder periods");
+  for (const SlipEvent& s : slips) {
+    require(s.die >= 1 && s.die <= static_cast<int>(offsets_m.size()), "disturbances.slips[].die", s.die,
+            "must name a die in [1, " + std::to_string(offsets_m.size()) + "]");
+  }
+  plant.validate("plant");
+  estimator.validate("estimator");
+  pid.validate("controller");
+  trajectory.validate("trajectory");
+  ilc.validate("ilc");
+  if (seed_table.present() || !seed_table.mae_m.empty() || !seed_table.st_s.empty()) {
+    require(seed_table.sse_m.size() == offsets_m.size() && seed_table.mae_m.size() == offsets_m.size() &&
+                seed_table.st_s.size() == offsets_m.size(),
+            "seed_table1 (length)", static_cast<double>(seed_table.sse_m.size()),
+            "sse_um, mae_um and st_ms must each have one entry per die");
+  }
+}
+
+Scenario parse_scenario(const std::string& yaml_text, const std::string& source) {
+  YAML::Node root;
+  try {
+    root = YAML::Load(yaml_text);
+  } catch (const YAML::Exception& e) {
+    throw ConfigError(source + ": not valid YAML: " + e.what());
+  }
+  try {
+    Scenario sc;
+    sc.source = source;
+    Section top(root, "");
+    sc.name = top.text("name", sc.name);
+    sc.seed = static_cast<std::uint64_t>(top.integer("seed", 1.0, 0.0, 9.007199254740992e15));
+
+    Section dies(top.get("dies"), "dies");
+    sc.offsets_m = dies.numbers("offsets_um", sc.offsets_m, 1e-6, -1000.0, 1000.0, 1, 10000);
+    sc.pitch_m = dies.number("pitch_um", 220e-6, 1e-6, 1.0, 1e5);
+    sc.target_m = dies.number("target_um", 220e-6, 1e-6, -1e6, 1e6);
+    sc.iteration_s = dies.number("iteration_ms", 0.05, 1e-3, 1.0, 1e5);
+    dies.finish();
+
+    Section sen(top.get("sensors"), "sensors");
+    // Periods are kept in file units too, so that cross-key messages quote the file.
+    const double h_encoder_ms = sen.number("h_encoder_ms", 0.125, 1.0, 1e-3, 100.0);
+    const double h_vision_ms = sen.number("h_vision_ms", 1.0, 1.0, 1e-3, 1e4);
+    const double tau_vision_ms = sen.number("tau_vision_ms", 0.875, 1.0, 0.0, 1e4);
+    const double jitter_ms = sen.number("tau_vision_jitter_ms", 0.0, 1.0, 0.0, 1e4);
+    sc.h_encoder_s = h_encoder_ms * 1e-3;
+    sc.h_vision_s = h_vision_ms * 1e-3;
+    sc.tau_vision_s = tau_vision_ms * 1e-3;
+    sc.tau_vision_jitter_s = jitter_ms * 1e-3;
+    sc.sigma_encoder_m = sen.number("sigma_encoder_nm", 5e-9, 1e-9, 1e-3, 1e6);
+    sc.encoder_resolution_m = sen.number("encoder_resolution_nm", 0.0, 1e-9, 0.0, 1e6);
+    sc.sigma_vision_m = sen.number("sigma_vision_um", 3.5e-6, 1e-6, 1e-6, 1e4);
+    sc.frame_drop_probability = sen.number("frame_drop_probability", 0.0, 1.0, 0.0, 1.0);
+    sc.outlier_probability = sen.number("outlier_probability", 0.0, 1.0, 0.0, 1.0);
+    sen.finish();
+    require(h_vision_ms >= h_encoder_ms, "sensors.h_vision_ms", h_vision_ms,
+            "must be >= sensors.h_encoder_ms = " + format_value(h_encoder_ms));
+
+    Section dist(top.get("disturbances"), "disturbances");
+    const YAML::Node slips = dist.get("slips");
+    if (Section::present(slips)) {
+      if (!slips.IsSequence()) throw ConfigError("disturbances.slips: must be a list of {die, time_ms, amount_um}");
+      for (std::size_t i = 0; i < slips.size(); ++i) {
+        Section s(slips[i], "disturbances.slips[" + std::to_string(i) + "]");
+        SlipEvent ev;
+        ev.die = static_cast<int>(s.integer("die", 1.0, 1.0, 10000.0));
+        ev.time_s = s.number("time_ms", 0.0, 1e-3, 0.0, 1e9);
+        ev.amount_m = s.number("amount_um", 0.0, 1e-6, -1e4, 1e4);
+        s.finish();
+        sc.slips.push_back(ev);
+      }
+    }
+    dist.finish();
+
+    Section pl(top.get("plant"), "plant");
+    sc.plant.mass_kg = pl.number("mass_kg", sc.plant.mass_kg, 1.0, 1e-3, 1e4);
+    sc.plant.damping_n_s_per_m = pl.number("damping_n_s_per_m", sc.plant.damping_n_s_per_m, 1.0, 0.0, 1e6);
+    sc.force_noise_n = pl.number("force_noise_n", sc.force_noise_n, 1.0, 0.0, 1e3);
+    pl.finish();
+
+    EstimatorParams& ep = sc.estimator;
+    Section es(top.get("estimator"), "estimator");
+    ep.fusion = parse_delayed_fusion(es.text("fusion", to_string(ep.fusion)), "estimator.fusion");
+    ep.bias = parse_bias_handling(es.text("bias", to_string(ep.bias)), "estimator.bias");
+    ep.gating = es.boolean("gating", ep.gating);
+    ep.gate_probability = es.number("gate_probability", ep.gate_probability, 1.0, 0.5, 1.0);
+    ep.initial_position_sigma_m = es.number("initial_position_sigma_um", ep.initial_position_sigma_m, 1e-6, 1e-6, 1e6);
+    ep.initial_velocity_sigma_m_per_s =
+        es.number("initial_velocity_sigma_mm_per_s", ep.initial_velocity_sigma_m_per_s, 1e-3, 1e-6, 1e6);
+    ep.initial_bias_sigma_m = es.number("initial_bias_sigma_um", ep.initial_bias_sigma_m, 1e-6, 0.0, 1e6);
+    ep.die_change_sigma_m = es.number("die_change_sigma_um", ep.die_change_sigma_m, 1e-6, 0.0, 1e6);
+    ep.bias_random_walk_m_per_sqrt_s =
+        es.number("bias_random_walk_um_per_sqrt_s", ep.bias_random_walk_m_per_sqrt_s, 1e-6, 0.0, 1e6);
+    ep.slip_detection = es.boolean("slip_detection", ep.slip_detection);
+    ep.cusum_drift = es.number("cusum_drift", ep.cusum_drift, 1.0, 1e-6, 100.0);
+    ep.cusum_threshold = es.number("cusum_threshold", ep.cusum_threshold, 1.0, 1e-6, 1e6);
+    ep.cusum_clip = es.number("cusum_clip", ep.cusum_clip, 1.0, 1e-6, 1e6);
+    ep.slip_reopen_sigma_m = es.number("slip_reopen_sigma_um", ep.slip_reopen_sigma_m, 1e-6, 0.0, 1e6);
+    ep.threshold_m = es.number("threshold_um", -1e-6, 1e-6, 0.0, 1e6);  // absent or ~: (s_e + s_v)/2
+    ep.history_s = es.number("history_ms", 0.0, 1e-3, 0.0, 1e5);
+    ep.vision_timeout_s = es.number("vision_timeout_ms", 0.0, 1e-3, 0.0, 1e6);
+    es.finish();
+    if (ep.fusion == DelayedFusion::kLarsen) {
+      require(tau_vision_ms < h_vision_ms, "sensors.tau_vision_ms", tau_vision_ms,
+              "must be < sensors.h_vision_ms = " + format_value(h_vision_ms) +
+                  " with estimator.fusion 'larsen' (one frame in flight); use estimator.fusion 'repropagate'");
+    }
+    if (ep.history_s > 0.0) {
+      const double need_ms = tau_vision_ms + jitter_ms + h_encoder_ms;
+      require(ep.history_s * 1e3 >= need_ms, "estimator.history_ms", ep.history_s * 1e3,
+              "must cover the longest delay, sensors.tau_vision_ms + tau_vision_jitter_ms + h_encoder_ms = " +
+                  format_value(need_ms));
+    }
+    ep.plant = sc.plant;
+    ep.h_encoder_s = sc.h_encoder_s;
+    ep.h_vision_s = sc.h_vision_s;
+    ep.tau_vision_s = sc.tau_vision_s;
+    ep.sigma_encoder_m = sc.sigma_encoder_m;
+    ep.sigma_vision_m = sc.sigma_vision_m;
+    ep.sigma_force_n = sc.force_noise_n;
+    if (sc.tau_vision_jitter_s > 0.0 && ep.history_s == 0.0) {
+      ep.history_s = 2.0 * (sc.tau_vision_s + sc.tau_vision_jitter_s) + 2.0 * sc.h_vision_s + 2e-3;
+    }
+
+    Section ct(top.get("controller"), "controller");
+    sc.pid.kp_n_per_m = ct.number("kp_n_per_m", 2.16e6, 1.0, 0.0, 1e12);
+    sc.pid.ki_n_per_m_s = ct.number("ki_n_per_m_s", 2.7e8, 1.0, 0.0, 1e15);
+    sc.pid.kd_n_s_per_m = ct.number("kd_n_s_per_m", 4725.0, 1.0, 0.0, 1e9);
+    const double fc = ct.number("derivative_cutoff_hz", 2000.0, 1.0, 0.0, 1e6);
+    sc.pid.derivative_tau_s = fc > 0.0 ? 1.0 / (2.0 * M_PI * fc) : 0.0;
+    sc.pid.integral_limit_n = ct.number("integral_limit_n", 20.0, 1.0, 1e-9, 1e6);
+    const double fmax = ct.number("force_limit_n", 200.0, 1.0, 1e-9, 1e6);
+    sc.pid.output_min_n = -fmax;
+    sc.pid.output_max_n = fmax;
+    ct.finish();
+
+    Section tr(top.get("trajectory"), "trajectory");
+    sc.trajectory.v_max_m_per_s = tr.number("v_max_mm_per_s", 40e-3, 1e-3, 1e-6, 1e6);
+    sc.trajectory.a_max_m_per_s2 = tr.number("a_max_m_per_s2", 8.0, 1.0, 1e-6, 1e6);
+    sc.trajectory.j_max_m_per_s3 = tr.number("j_max_m_per_s3", 8000.0, 1.0, 1e-6, 1e9);
+    tr.finish();
+
+    Section il(top.get("ilc"), "ilc");
+    sc.ilc.enabled = il.boolean("enabled", sc.ilc.enabled);
+    sc.ilc.reg_jerk = il.number("reg_jerk", sc.ilc.reg_jerk, 1.0, 0.0, 1e12);
+    sc.ilc.reg_acceleration = il.number("reg_acceleration", sc.ilc.reg_acceleration, 1.0, 0.0, 1e12);
+    sc.ilc.reg_velocity = il.number("reg_velocity", sc.ilc.reg_velocity, 1.0, 0.0, 1e12);
+    sc.ilc.reg_position = il.number("reg_position", sc.ilc.reg_position, 1.0, 0.0, 1e12);
+    sc.ilc.reg_offset = il.number("reg_offset", sc.ilc.reg_offset, 1.0, 0.0, 1e12);
+    sc.ilc.learn_coulomb = il.boolean("learn_coulomb", sc.ilc.learn_coulomb);
+    il.finish();
+
+    if (top.has("seed_table1")) {
+      Section st(top.get("seed_table1"), "seed_table1");
+      sc.seed_table.sse_m = st.numbers("sse_um", {}, 1e-6, 0.0, 1e6, 1, 10000);
+      sc.seed_table.mae_m = st.numbers("mae_um", {}, 1e-6, 0.0, 1e6, 1, 10000);
+      sc.seed_table.st_s = st.numbers("st_ms", {}, 1e-3, 0.0, 1e9, 1, 10000);
+      st.finish();
+    }
+    top.finish();
+    sc.validate();
+    return sc;
+  } catch (const ConfigError& e) {
+    throw ConfigError(source + ": " + e.what());
+  } catch (const YAML::Exception& e) {
+    throw ConfigError(source + ": " + e.what());
+  }
+}
+
+Scenario load_scenario(const std::string& path) {
+  std::ifstream f(path);
+  if (!f) throw std::runtime_error("cannot read scenario file '" + path + "'");
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return parse_scenario(ss.str(), path);
+}
+
+}  // namespace poi_motion
