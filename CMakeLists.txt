@@ -47,6 +47,9 @@ set_target_properties(poi_motion_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 add_executable(poi_run src/apps/poi_run.cpp)
 target_link_libraries(poi_run PRIVATE poi_motion::core)
 target_compile_options(poi_run PRIVATE ${POI_MOTION_WARNINGS})
+# Executables live in lib/poi_motion, the core library in lib: runnable
+# without sourcing the workspace.
+set_target_properties(poi_run PROPERTIES INSTALL_RPATH "$ORIGIN/..")
 
 install(TARGETS poi_motion_core
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
@@ -96,6 +99,7 @@ if(POI_MOTION_BUILD_BENCHMARKS)
     add_executable(bench_tick test/benchmark/bench_tick.cpp)
     target_link_libraries(bench_tick PRIVATE poi_motion::core benchmark::benchmark)
     target_compile_options(bench_tick PRIVATE ${POI_MOTION_WARNINGS})
+    set_target_properties(bench_tick PROPERTIES INSTALL_RPATH "$ORIGIN/..")
     install(TARGETS bench_tick RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
   endif()
 endif()

@@ -94,8 +94,8 @@ std::vector<DieStats> monte_carlo(const Scenario& sc, std::uint64_t seed0, int n
 void print_single(const VariantResult& vr, std::uint64_t seed) {
   const Scenario& sc = vr.v.sc;
   const bool st = sc.seed_table.present();
-  std::printf("\n[%s] single run, seed %llu   (%s)\n", vr.v.label.c_str(), static_cast<unsigned long long>(seed),
-              sc.estimator.to_string().c_str());
+  std::printf("\n[%s] single run, seed %llu\n  settings: %s\n", vr.v.label.c_str(),
+              static_cast<unsigned long long>(seed), sc.estimator.to_string().c_str());
   std::printf("  die  offset_um |  SSE_um %s|  MAE_um %s|   ST_ms %s| frames\n", st ? " seed_T1 " : "",
               st ? " seed_T1 " : "", st ? " seed_T1 " : "");
   for (std::size_t d = 0; d < vr.single.dies.size(); ++d) {
@@ -107,12 +107,13 @@ void print_single(const VariantResult& vr, std::uint64_t seed) {
   }
   const EstimatorDiagnostics& g = vr.single.diagnostics;
   std::printf("  frames: %llu received, %llu fused, %llu gated, %llu stale, %llu too old; slip alarms %llu; "
-              "Algorithm-4 corrections %llu; mean NIS %.3f\n",
+              "Algorithm-4 corrections %llu; mean NIS %.3f; mean frame weight C_v K %.3g\n",
               static_cast<unsigned long long>(g.frames_received), static_cast<unsigned long long>(g.frames_fused),
               static_cast<unsigned long long>(g.frames_gated), static_cast<unsigned long long>(g.frames_stale_die),
               static_cast<unsigned long long>(g.frames_too_old), static_cast<unsigned long long>(g.slip_alarms),
               static_cast<unsigned long long>(g.threshold_corrections),
-              g.frames_fused ? g.nis_sum / static_cast<double>(g.frames_fused) : 0.0);
+              g.frames_fused ? g.nis_sum / static_cast<double>(g.frames_fused) : 0.0,
+              g.frames_fused ? g.gain_sum / static_cast<double>(g.frames_fused) : 0.0);
 }
 
 void print_mc(const VariantResult& vr, std::uint64_t seed0) {
@@ -302,6 +303,21 @@ int main(int argc, char** argv) {
     for (const VariantResult& vr : all) {
       print_single(vr, seed);
       if (seeds > 0) print_mc(vr, seed);
+    }
+    for (const VariantResult& vr : all) {
+      const EstimatorDiagnostics& g = vr.single.diagnostics;
+      if (vr.v.sc.estimator.bias != BiasHandling::kThreshold || g.frames_fused == 0) continue;
+      std::printf(
+          "\nNote on the paper-faithful rows: with sigma_encoder = %.0f nm the two-state filter weighs each frame\n"
+          "with C_v K = %.2g (Larsen gain), i.e. it ignores the camera; the camera enters only through\n"
+          "Algorithm 4, which resets the encoder offset to one frame whenever the two disagree by more than\n"
+          "E = %.3f um (%llu of %llu frames here).  The estimate so carries the noise of a single frame\n"
+          "(sigma_vision = %.2f um, mean |error| ~ 0.8 sigma) instead of averaging n frames (sigma/sqrt(n)) as\n"
+          "the augmented offset state does.  The seed's Table I cells below that floor are single, essentially\n"
+          "deterministic runs (they step in multiples of ~0.119 um), not statistics.\n",
+          vr.v.sc.sigma_encoder_m * 1e9, g.gain_sum / static_cast<double>(g.frames_fused),
+          vr.v.sc.estimator.threshold_used_m() * 1e6, static_cast<unsigned long long>(g.threshold_corrections),
+          static_cast<unsigned long long>(g.frames_fused), vr.v.sc.sigma_vision_m * 1e6);
     }
     if (!csv.empty()) std::printf("\ntime series of '%s' written to %s\n", all.front().v.label.c_str(), csv.c_str());
     return 0;

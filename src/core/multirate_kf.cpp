@@ -329,10 +329,12 @@ void MultiRateKalmanFilter::process_vision(const VisionSample& s, bool threshold
   if (p_.gating && out.nis > gate_nis_) return reject(VisionVerdict::kGated, diag_.frames_gated);
 
   if (p_.fusion == DelayedFusion::kLarsen) {
-    fuse_larsen(st, nu, S, PsCt);
+    out.gain = fuse_larsen(st, nu, S, PsCt);
   } else {
+    out.gain = c_v_.dot(PsCt) / S;  // the gain at the capture instant
     fuse_repropagate(st, s.position_m);
   }
+  diag_.gain_sum += out.gain;
   es.z_v = s.position_m;
   last_fusion_arrival_tick_ = k_;
   ++diag_.frames_fused;
@@ -343,7 +345,7 @@ void MultiRateKalmanFilter::process_vision(const VisionSample& s, bool threshold
   last_outcome_ = out;
 }
 
-void MultiRateKalmanFilter::fuse_larsen(std::int64_t s, double nu, double S, const Vec& PsCt) {
+double MultiRateKalmanFilter::fuse_larsen(std::int64_t s, double nu, double S, const Vec& PsCt) {
   Mat M = Mat::Identity();
   for (std::int64_t j = s + 1; j <= k_; ++j) {
     const Entry& ej = entry(j);
@@ -352,6 +354,7 @@ void MultiRateKalmanFilter::fuse_larsen(std::int64_t s, double nu, double S, con
   const Vec Kstar = M * PsCt / S;
   x_ += Kstar * nu;
   P_ -= S * Kstar * Kstar.transpose();  // = K* C_v P_s M^T, symmetric by construction
+  return c_v_.dot(Kstar);
 }
 
 void MultiRateKalmanFilter::fuse_repropagate(std::int64_t s, double z) {

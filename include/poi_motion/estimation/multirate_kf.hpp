@@ -135,6 +135,7 @@ struct VisionOutcome {
   double innovation_m = 0.0;       //!< z_v - C_v x_s
   double innovation_var_m2 = 0.0;  //!< S
   double nis = 0.0;                //!< innovation^2 / S
+  double gain = 0.0;               //!< weight of the frame on the POI estimate, C_v K (0: ignored, 1: trusted)
   bool threshold_correction = false;  //!< Algorithm 4 fired
   bool slip_alarm = false;            //!< change detector fired
 };
@@ -156,6 +157,7 @@ struct EstimatorDiagnostics {
   std::uint64_t slip_alarms = 0;
   std::uint64_t die_changes = 0;
   double nis_sum = 0.0;                  //!< sum of NIS over fused frames
+  double gain_sum = 0.0;                 //!< sum of C_v K over fused frames
   double last_nis = 0.0;
   std::int64_t last_fused_capture_tick = -1;
   bool vision_lost = true;               //!< no fused frame within vision_timeout_s
@@ -228,7 +230,8 @@ class MultiRateKalmanFilter {
   static Vec scalar_update(Vec& x, Mat& P, const Vec& c, double z, double R);
   void encoder_update(Entry& e);
   void process_vision(const VisionSample& s, bool threshold_fired);
-  void fuse_larsen(std::int64_t s, double z, double S, const Vec& PsCt);
+  //! Returns C_v K*, the frame's weight on the POI estimate.
+  double fuse_larsen(std::int64_t s, double z, double S, const Vec& PsCt);
   void fuse_repropagate(std::int64_t s, double z);
   //! Returns true on an alarm (and schedules the re-open).
   bool update_change_detector(double nu, double S);
