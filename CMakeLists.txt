@@ -17,6 +17,9 @@ catkin_package(
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(yaml-cpp REQUIRED)
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(ODE REQUIRED IMPORTED_TARGET ode)
 
 set(POI_MOTION_WARNINGS -Wall -Wextra -Werror)
 
@@ -33,13 +36,17 @@ add_library(poi_motion_core
   src/core/metrics.cpp
   src/core/scenario.cpp
   src/core/closed_loop.cpp
+  src/core/ode_table.cpp
+  src/core/camera.cpp
+  src/core/die_localizer.cpp
 )
 add_library(poi_motion::core ALIAS poi_motion_core)
 target_compile_features(poi_motion_core PUBLIC cxx_std_17)
 target_include_directories(poi_motion_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:include>)
-target_link_libraries(poi_motion_core PUBLIC Eigen3::Eigen PRIVATE yaml-cpp)
+target_link_libraries(poi_motion_core PUBLIC Eigen3::Eigen ${OpenCV_LIBS} PRIVATE yaml-cpp PkgConfig::ODE)
+target_include_directories(poi_motion_core SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 target_compile_options(poi_motion_core PRIVATE ${POI_MOTION_WARNINGS})
 set_target_properties(poi_motion_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
@@ -82,12 +89,18 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
   poi_add_gtest(test_scenario test/test_scenario.cpp)
   poi_add_gtest(test_closed_loop test/test_closed_loop.cpp)
   poi_add_gtest(test_tick_allocations test/test_tick_allocations.cpp)
+  poi_add_gtest(test_ode_table test/test_ode_table.cpp)
+  poi_add_gtest(test_camera test/test_camera.cpp)
+  poi_add_gtest(test_die_localizer test/test_die_localizer.cpp)
 
   # Independent oracles in Python (SciPy): /usr/bin/python3 has SciPy, the
   # pyenv python3 first on PATH does not.
   add_test(NAME test_model_scipy
     COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_model_scipy.py
             $<TARGET_FILE:poi_run>)
+  add_test(NAME test_full_machine_targets
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_full_machine_targets.py
+            $<TARGET_FILE:poi_run> ${CMAKE_CURRENT_SOURCE_DIR}/config)
   add_test(NAME test_floor_targets
     COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_floor_targets.py
             $<TARGET_FILE:poi_run> ${CMAKE_CURRENT_SOURCE_DIR}/config)
@@ -102,4 +115,10 @@ if(POI_MOTION_BUILD_BENCHMARKS)
     set_target_properties(bench_tick PROPERTIES INSTALL_RPATH "$ORIGIN/..")
     install(TARGETS bench_tick RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
   endif()
+  # Localiser accuracy and latency over rendered frames (prints rows).
+  add_executable(bench_vision test/benchmark/bench_vision.cpp)
+  target_link_libraries(bench_vision PRIVATE poi_motion::core)
+  target_compile_options(bench_vision PRIVATE ${POI_MOTION_WARNINGS})
+  set_target_properties(bench_vision PROPERTIES INSTALL_RPATH "$ORIGIN/..")
+  install(TARGETS bench_vision RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 endif()

@@ -15,6 +15,8 @@
 
   <depend>eigen</depend>
   <depend>yaml-cpp</depend>
+  <depend>libopencv-dev</depend>
+  <depend>libode-dev</depend>
 
   <test_depend>gtest</test_depend>
   <test_depend>benchmark</test_depend>

@@ -3,6 +3,11 @@
 name: "Scenario 2, h_vision = 1 ms"
 seed: 1                       # Monte Carlo runs use seed, seed+1, ...
 
+simulation:
+  machine: synthetic          # synthetic: exact model + N(0, sigma_vision^2) frames;
+                              # full: ODE table + rendered frames + die localiser
+                              # (poi_run --machine full overrides this key)
+
 dies:
   offsets_um: [0, -5, -10, -15, -20]   # Delta_i: die i sits at -(i-1)*pitch + Delta_i
   pitch_um: 220               # 200 um die + 20 um gap
@@ -18,10 +23,14 @@ sensors:
   encoder_resolution_nm: 0    # quantisation step; 0 = none
   sigma_vision_um: 3.5        # seed's vision noise, independent per frame
   frame_drop_probability: 0
-  outlier_probability: 0      # localiser reports a neighbouring die (+-pitch)
+  outlier_probability: 0      # synthetic: the localiser reports a neighbouring die (+-pitch)
+  accelerometer_noise_ug_per_sqrt_hz: 20   # accelerometer at the POI (recorded)
 
 disturbances:
   slips: []                   # e.g. [{die: 3, time_ms: 120, amount_um: 5}]
+  drift_um_per_s: 0           # every die's offset drifts slowly
+  vibration_amplitude_um: 0   # vibration of the point of interest
+  vibration_frequency_hz: 0
 
 plant:
   # The seed gives no numbers.  A light wafer-table axis: 4 kg moving mass
@@ -30,6 +39,32 @@ plant:
   mass_kg: 4.0
   damping_n_s_per_m: 40.0
   force_noise_n: 0.02         # eq. 17's sigma: process force noise [N]
+
+table:                        # full machine: the ODE table (mass and damping from plant)
+  substeps: 8                 # ODE steps per encoder period
+  coulomb_friction_n: 0
+  flexible: false             # POI body on a spring-damper (seed 001); resonance
+  poi_mass_kg: 0.5            #   sqrt(k (1/m_t + 1/m_p))/(2 pi) = 337.6 Hz with these values,
+  poi_stiffness_n_per_m: 2.0e6  # anti-resonance sqrt(k/m_p)/(2 pi) = 318 Hz
+  poi_damping_n_s_per_m: 20
+
+camera:                       # full machine: a fair camera (issue 3); change a default
+  width_px: 256               # only with the reason beside it
+  height_px: 256
+  pixel_um: 3.5
+  die_size_um: 200
+  background_grey: 50
+  die_grey: 200               # contrast 150 grey levels
+  optics_blur_sigma_px: 1.0
+  exposure_us: 50
+  illumination_falloff: 0.10
+  illumination_gradient: 0.05
+  read_noise_grey: 4
+  electrons_per_grey: 4       # shot noise
+
+localizer:                    # full machine: Canny -> Hough -> vertical edges -> centre
+  subpixel: true
+  sigma_um: 0.05              # its accuracy on this camera (bench_vision: 0.043 um std, 0.0004 um bias): the filter's R_v
 
 estimator:
   fusion: repropagate         # repropagate | larsen
@@ -71,6 +106,7 @@ ilc:
   reg_position: 1.0
   reg_offset: 1.0
   learn_coulomb: false        # k_C = 0 as in the seed
+  initial_from_model: true    # theta_0 = [0, m, c_v, 0, 0, 0] from the plant model; false: 0
 
 seed_table1:                  # the seed's Table I for this setting (single runs)
   sse_um: [0.300, 0.300, 0.419, 0.539, 0.777]

@@ -11,6 +11,7 @@
 #include "poi_motion/experiment/closed_loop.hpp"
 #include "poi_motion/experiment/scenario.hpp"
 #include "poi_motion/validation.hpp"
+#include "poi_motion/vision/die_localizer.hpp"
 
 #ifndef POI_MOTION_SOURCE_DIR
 #define POI_MOTION_SOURCE_DIR "."
@@ -133,10 +134,11 @@ TEST(ClosedLoop, FollowsADieThatSlips) {
   for (int d : {0, 1, 3, 4}) EXPECT_LT(on.dies[static_cast<std::size_t>(d)].sse_m, 1.6e-6) << "die " << d + 1;
 }
 
-// The ILC learns the mass and damping from die 1 and shrinks the tracking
-// error of the following moves.
+// Started from zero, the ILC learns the mass and damping from die 1 and
+// shrinks the tracking error of the following moves.
 TEST(ClosedLoop, IlcLearnsBetweenIterations) {
-  const Scenario sc = load_scenario(kConfig + "scenario1_hv1.yaml");
+  Scenario sc = load_scenario(kConfig + "scenario1_hv1.yaml");
+  sc.ilc.initial_from_model = false;
   const RunResult r = run(sc, 1, true);
   ASSERT_EQ(r.theta.size(), 5u);
   EXPECT_EQ(r.theta[0].norm(), 0.0);
@@ -153,6 +155,42 @@ TEST(ClosedLoop, IlcLearnsBetweenIterations) {
   EXPECT_LT(rms_move_error(3), rms_move_error(0) / 5.0)
       << "die 1: " << rms_move_error(0) << " m, die 4: " << rms_move_error(3) << " m";
   EXPECT_LT(r.dies[3].st_s, 0.05);
+
+  // Started from the model, die 1 is already moved by feedforward and
+  // settles about as fast as the learned ones.
+  const RunResult m = run(load_scenario(kConfig + "scenario1_hv1.yaml"));
+  EXPECT_EQ(m.theta[0](1), 4.0);
+  EXPECT_LT(m.dies[0].st_s, 0.02);
+  EXPECT_LT(m.dies[0].st_s, r.dies[0].st_s);
+}
+
+// GIVEN the full simulated machine (ODE table, rendered frames, sub-pixel
+// localiser) WHEN Scenario 1 runs THEN every frame is localised, the dies land
+// far inside the synthetic camera's floor, and the run is deterministic.
+TEST(ClosedLoop, FullMachineLocalisesEveryFrame) {
+  Scenario sc = load_scenario(kConfig + "scenario1_hv1.yaml");
+  sc.set_machine(Machine::kFull);
+  const RunResult a = run(sc, 3, true), b = run(sc, 3, false);
+  EXPECT_EQ(a.vision_status[static_cast<std::size_t>(DieStatus::kFound)], 250u);
+  EXPECT_GE(a.diagnostics.frames_fused, 245u);
+  for (std::size_t d = 0; d < a.dies.size(); ++d) {
+    EXPECT_LT(a.dies[d].sse_m, 0.2e-6) << "die " << d + 1;
+    EXPECT_LT(a.dies[d].mae_m, 0.5e-6) << "die " << d + 1;
+    EXPECT_EQ(a.dies[d].sse_m, b.dies[d].sse_m) << "same seed, same numbers";
+  }
+  expect_finite(a);
+  EXPECT_GT(a.timing.render_s, 0.0);
+  EXPECT_GT(a.timing.localize_s, 0.0);
+}
+
+TEST(ClosedLoop, FullMachineWithFrictionAndFlexibleTable) {
+  Scenario sc = scenario1(
+      "simulation: {machine: full}\nsensors: {h_vision_ms: 8}\n"
+      "table: {coulomb_friction_n: 1.0, flexible: true}\n"
+      "disturbances: {drift_um_per_s: 20, vibration_amplitude_um: 0.2, vibration_frequency_hz: 150}\n");
+  const RunResult r = run(sc, 1, true);
+  expect_finite(r);
+  for (const DieMetrics& m : r.dies) EXPECT_LT(m.sse_m, 2.0e-6) << "die " << m.die;
 }
 
 // Golden per-die numbers: any change in the numbers of the closed loop shows

@@ -60,8 +60,8 @@ std::string json_num(double x) {
 
 void usage() {
   std::fprintf(stderr,
-               "usage: poi_run [scenario.yaml] [--seed S] [--seeds N] [--compare] [--json] [--csv FILE] "
-               "[--print-model]\n");
+               "usage: poi_run [scenario.yaml] [--machine synthetic|full|both] [--seed S] [--seeds N] [--compare] [--json] "
+               "[--csv FILE] [--print-model]\n");
 }
 
 std::vector<DieStats> monte_carlo(const Scenario& sc, std::uint64_t seed0, int n) {
@@ -106,6 +106,19 @@ void print_single(const VariantResult& vr, std::uint64_t seed) {
                 st ? (fmt(sc.seed_table.st_s[d] * 1e3, 2) + "    ").c_str() : "", m.frames_fused);
   }
   const EstimatorDiagnostics& g = vr.single.diagnostics;
+  const RunTiming& tm = vr.single.timing;
+  if (sc.machine == Machine::kFull) {
+    const auto& vs = vr.single.vision_status;
+    std::printf("  localiser: %llu found, %llu no die, %llu partial, %llu several candidates, %llu bad image\n",
+                static_cast<unsigned long long>(vs[0]), static_cast<unsigned long long>(vs[1]),
+                static_cast<unsigned long long>(vs[2]), static_cast<unsigned long long>(vs[3]),
+                static_cast<unsigned long long>(vs[4]));
+  }
+  std::printf("  speed: %.1f x real time (%.1f ms for %.0f ms simulated: plant %.1f ms, render %.1f ms, localise %.1f ms, "
+              "controller %.1f ms, rest %.1f ms)\n",
+              tm.real_time_factor(), tm.total_s * 1e3, tm.simulated_s * 1e3, tm.plant_s * 1e3, tm.render_s * 1e3,
+              tm.localize_s * 1e3, tm.controller_s * 1e3,
+              (tm.total_s - tm.plant_s - tm.render_s - tm.localize_s - tm.controller_s) * 1e3);
   std::printf("  frames: %llu received, %llu fused, %llu gated, %llu stale, %llu too old; slip alarms %llu; "
               "Algorithm-4 corrections %llu; mean NIS %.3f; mean frame weight C_v K %.3g\n",
               static_cast<unsigned long long>(g.frames_received), static_cast<unsigned long long>(g.frames_fused),
@@ -117,17 +130,26 @@ void print_single(const VariantResult& vr, std::uint64_t seed) {
 }
 
 void print_mc(const VariantResult& vr, std::uint64_t seed0) {
-  std::printf("\n[%s] Monte Carlo, %d seeds (%llu..%llu)\n", vr.v.label.c_str(), vr.seeds,
-              static_cast<unsigned long long>(seed0), static_cast<unsigned long long>(seed0 + vr.seeds - 1));
-  std::printf("  die | SSE_um  mean  median   p95 | MAE_um  mean  median   p95 |  ST_ms median    p95  never%% |"
-              " offset_err_um  std  pred_sigma\n");
+  const SeedTable& t1 = vr.v.sc.seed_table;
+  std::printf("\n[%s] Monte Carlo, %d seeds (%llu..%llu)%s\n", vr.v.label.c_str(), vr.seeds,
+              static_cast<unsigned long long>(seed0), static_cast<unsigned long long>(seed0 + vr.seeds - 1),
+              t1.present() ? "; T1 = the seed's Table I cell" : "");
+  std::printf("  die | SSE_um  mean  median   p95%s | MAE_um  mean  median   p95%s |  ST_ms median    p95  never%%%s |"
+              " offset_err_um  std  pred_sigma\n",
+              t1.present() ? "     T1" : "", t1.present() ? "     T1" : "", t1.present() ? "     T1" : "");
   for (std::size_t d = 0; d < vr.mc.size(); ++d) {
     const DieStats& s = vr.mc[d];
-    std::printf("  %3zu |       %6s %6s %6s |       %6s %6s %6s |       %6s %6s %6.1f |  %6s  %6s %6s\n", d + 1,
-                fmt(s.sse.mean).c_str(), fmt(s.sse.median).c_str(), fmt(s.sse.p95).c_str(), fmt(s.mae.mean).c_str(),
-                fmt(s.mae.median).c_str(), fmt(s.mae.p95).c_str(), fmt(s.st.median, 2).c_str(),
-                fmt(s.st.p95, 2).c_str(), 100.0 * s.st.never_share, fmt(s.offset_err_mean).c_str(),
-                fmt(s.offset_err_std).c_str(), fmt(s.offset_sigma_pred).c_str());
+    auto cell = [&](const std::vector<double>& v, double scale, int prec) {
+      return t1.present() ? " " + std::string(6 - std::min<std::size_t>(6, fmt(v[d] * scale, prec).size()), ' ') +
+                                fmt(v[d] * scale, prec)
+                          : std::string();
+    };
+    std::printf("  %3zu |       %6s %6s %6s%s |       %6s %6s %6s%s |       %6s %6s %6.1f%s |  %6s  %6s %6s\n", d + 1,
+                fmt(s.sse.mean).c_str(), fmt(s.sse.median).c_str(), fmt(s.sse.p95).c_str(),
+                cell(t1.sse_m, 1e6, 3).c_str(), fmt(s.mae.mean).c_str(), fmt(s.mae.median).c_str(),
+                fmt(s.mae.p95).c_str(), cell(t1.mae_m, 1e6, 3).c_str(), fmt(s.st.median, 2).c_str(),
+                fmt(s.st.p95, 2).c_str(), 100.0 * s.st.never_share, cell(t1.st_s, 1e3, 2).c_str(),
+                fmt(s.offset_err_mean).c_str(), fmt(s.offset_err_std).c_str(), fmt(s.offset_sigma_pred).c_str());
   }
 }
 
@@ -141,7 +163,7 @@ std::string summary_json(const Summary& s) {
 void print_json(const std::vector<VariantResult>& all, const Scenario& base, std::uint64_t seed) {
   std::ostringstream o;
   o << "{\"scenario\":\"" << base.name << "\",\"source\":\"" << base.source << "\",\"seed\":" << seed
-    << ",\"h_vision_ms\":" << json_num(base.h_vision_s * 1e3) << ",\"tau_vision_ms\":" << json_num(base.tau_vision_s * 1e3)
+    << ",\"machine\":\"" << to_string(base.machine) << "\",\"h_vision_ms\":" << json_num(base.h_vision_s * 1e3) << ",\"tau_vision_ms\":" << json_num(base.tau_vision_s * 1e3)
     << ",\"variants\":[";
   for (std::size_t i = 0; i < all.size(); ++i) {
     const VariantResult& vr = all[i];
@@ -159,6 +181,16 @@ void print_json(const std::vector<VariantResult>& all, const Scenario& base, std
       << ",\"frames_stale_die\":" << vr.single.diagnostics.frames_stale_die
       << ",\"frames_too_old\":" << vr.single.diagnostics.frames_too_old
       << ",\"slip_alarms\":" << vr.single.diagnostics.slip_alarms << "}";
+    const RunTiming& tm = vr.single.timing;
+    o << ",\"timing_s\":{\"total\":" << json_num(tm.total_s) << ",\"simulated\":" << json_num(tm.simulated_s)
+      << ",\"plant\":" << json_num(tm.plant_s) << ",\"render\":" << json_num(tm.render_s)
+      << ",\"localize\":" << json_num(tm.localize_s) << ",\"controller\":" << json_num(tm.controller_s) << "}";
+    o << ",\"vision_status\":{";
+    for (std::size_t i = 0; i < vr.single.vision_status.size(); ++i) {
+      o << (i ? "," : "") << "\"" << to_string(static_cast<DieStatus>(i)) << "\":" << vr.single.vision_status[i];
+    }
+    o << "}";
+    o << ",\"machine\":\"" << to_string(vr.v.sc.machine) << "\"";
     o << ",\"mc_seeds\":" << vr.seeds << ",\"mc\":[";
     for (std::size_t d = 0; d < vr.mc.size(); ++d) {
       const DieStats& s = vr.mc[d];
@@ -179,14 +211,14 @@ void write_csv(const std::string& path, const RunResult& r) {
   if (!f) throw std::runtime_error("cannot write CSV '" + path + "'");
   f.precision(12);
   f << "t_s,die,z_true_m,z_hat_m,z_encoder_die_m,vision_m,vision_capture_s,r_m,u_n,ff_n,offset_hat_m,"
-       "offset_sigma_m,mode\n";
+       "offset_sigma_m,acc_poi_m_per_s2,mode\n";
   for (const TickRecord& t : r.series) {
     f << t.t_s << ',' << t.die << ',' << t.z_true_m << ',' << t.z_hat_m << ',' << t.z_encoder_die_m << ',';
     if (std::isfinite(t.vision_m)) f << t.vision_m;
     f << ',';
     if (std::isfinite(t.vision_capture_s)) f << t.vision_capture_s;
     f << ',' << t.r_m << ',' << t.u_n << ',' << t.ff_n << ',' << t.offset_hat_m << ',' << t.offset_sigma_m << ','
-      << t.mode << '\n';
+      << t.acc_poi_m_per_s2 << ',' << t.mode << '\n';
   }
 }
 
@@ -208,6 +240,7 @@ int main(int argc, char** argv) {
   int seeds = 0;
   long long seed_arg = -1;
   bool compare = false, json = false, model = false;
+  std::string machine;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto need = [&](const char* what) -> std::string {
@@ -226,6 +259,8 @@ int main(int argc, char** argv) {
         require(seed_arg >= 0, "--seed", static_cast<double>(seed_arg), "must be >= 0");
       } else if (a == "--csv") {
         csv = need("--csv");
+      } else if (a == "--machine") {
+        machine = need("--machine");
       } else if (a == "--compare") {
         compare = true;
       } else if (a == "--json") {
@@ -249,15 +284,26 @@ int main(int argc, char** argv) {
   }
 
   try {
-    const Scenario base = load_scenario(path);
+    Scenario base = load_scenario(path);
+    const bool both = machine == "both";
+    if (!machine.empty() && !both) base.set_machine(parse_machine(machine, "--machine"));
     if (model) {
       print_model(base);
       return 0;
     }
     const std::uint64_t seed = seed_arg >= 0 ? static_cast<std::uint64_t>(seed_arg) : base.seed;
-    std::vector<Variant> variants{{"configured: " + std::string(to_string(base.estimator.fusion)) + " + " +
-                                       to_string(base.estimator.bias),
-                                   base}};
+    const std::string configured =
+        std::string(to_string(base.estimator.fusion)) + " + " + to_string(base.estimator.bias);
+    std::vector<Variant> variants{{std::string(to_string(base.machine)) + " machine: " + configured, base}};
+    if (both) {
+      // The same scenario on both machines, side by side.
+      variants.clear();
+      for (Machine m : {Machine::kSynthetic, Machine::kFull}) {
+        Variant v{std::string(to_string(m)) + " machine: " + configured, base};
+        v.sc.set_machine(m);
+        variants.push_back(v);
+      }
+    }
     if (compare) {
       Variant paper{"paper-faithful: larsen + threshold (Algorithm 4, persistent)", base};
       paper.sc.estimator.fusion = DelayedFusion::kLarsen;
@@ -295,7 +341,7 @@ int main(int argc, char** argv) {
       print_json(all, base, seed);
       return 0;
     }
-    std::printf("%s  (%s)\n", base.name.c_str(), base.source.c_str());
+    std::printf("%s  (%s, %s machine)\n", base.name.c_str(), base.source.c_str(), to_string(base.machine));
     std::printf("h_encoder = %.3f ms, h_vision = %.3f ms, tau_vision = %.3f ms, sigma_vision = %.2f um, %zu dies, "
                 "%.0f ms per iteration\n",
                 base.h_encoder_s * 1e3, base.h_vision_s * 1e3, base.tau_vision_s * 1e3, base.sigma_vision_m * 1e6,

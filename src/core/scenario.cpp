@@ -126,6 +126,19 @@ class Section {
 
 }  // namespace
 
+const char* to_string(Machine m) { return m == Machine::kFull ? "full" : "synthetic"; }
+
+Machine parse_machine(const std::string& s, const std::string& field) {
+  if (s == "synthetic") return Machine::kSynthetic;
+  if (s == "full") return Machine::kFull;
+  throw ConfigError(field + " = '" + s + "': must be one of 'synthetic', 'full'");
+}
+
+void Scenario::set_machine(Machine m) {
+  machine = m;
+  estimator.sigma_vision_m = m == Machine::kFull ? localizer_sigma_m : sigma_vision_m;
+}
+
 int Scenario::ticks_per_iteration() const {
   return static_cast<int>(std::llround(iteration_s / h_encoder_s));
 }
@@ -144,6 +157,10 @@ void Scenario::validate() const {
             "must name a die in [1, " + std::to_string(offsets_m.size()) + "]");
   }
   plant.validate("plant");
+  table.validate("table");
+  camera.validate("camera");
+  localizer.validate("localizer");
+  require_positive("localizer.sigma_um", localizer_sigma_m);
   estimator.validate("estimator");
   pid.validate("controller");
   trajectory.validate("trajectory");
@@ -170,6 +187,10 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
     sc.name = top.text("name", sc.name);
     sc.seed = static_cast<std::uint64_t>(top.integer("seed", 1.0, 0.0, 9.007199254740992e15));
 
+    Section sim(top.get("simulation"), "simulation");
+    sc.machine = parse_machine(sim.text("machine", to_string(sc.machine)), "simulation.machine");
+    sim.finish();
+
     Section dies(top.get("dies"), "dies");
     sc.offsets_m = dies.numbers("offsets_um", sc.offsets_m, 1e-6, -1000.0, 1000.0, 1, 10000);
     sc.pitch_m = dies.number("pitch_um", 220e-6, 1e-6, 1.0, 1e5);
@@ -192,6 +213,8 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
     sc.sigma_vision_m = sen.number("sigma_vision_um", 3.5e-6, 1e-6, 1e-6, 1e4);
     sc.frame_drop_probability = sen.number("frame_drop_probability", 0.0, 1.0, 0.0, 1.0);
     sc.outlier_probability = sen.number("outlier_probability", 0.0, 1.0, 0.0, 1.0);
+    sc.accelerometer_noise_density =
+        sen.number("accelerometer_noise_ug_per_sqrt_hz", 0.0, 9.80665e-6, 0.0, 1e9);
     sen.finish();
     require(h_vision_ms >= h_encoder_ms, "sensors.h_vision_ms", h_vision_ms,
             "must be >= sensors.h_encoder_ms = " + format_value(h_encoder_ms));
@@ -210,6 +233,9 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
         sc.slips.push_back(ev);
       }
     }
+    sc.drift_m_per_s = dist.number("drift_um_per_s", 0.0, 1e-6, -1e6, 1e6);
+    sc.vibration_amplitude_m = dist.number("vibration_amplitude_um", 0.0, 1e-6, 0.0, 1e4);
+    sc.vibration_frequency_hz = dist.number("vibration_frequency_hz", 0.0, 1.0, 0.0, 1e5);
     dist.finish();
 
     Section pl(top.get("plant"), "plant");
@@ -217,6 +243,48 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
     sc.plant.damping_n_s_per_m = pl.number("damping_n_s_per_m", sc.plant.damping_n_s_per_m, 1.0, 0.0, 1e6);
     sc.force_noise_n = pl.number("force_noise_n", sc.force_noise_n, 1.0, 0.0, 1e3);
     pl.finish();
+
+    Section tb(top.get("table"), "table");
+    sc.table.table = sc.plant;
+    sc.table.coulomb_friction_n = tb.number("coulomb_friction_n", sc.table.coulomb_friction_n, 1.0, 0.0, 1e4);
+    sc.table.flexible = tb.boolean("flexible", sc.table.flexible);
+    sc.table.poi_mass_kg = tb.number("poi_mass_kg", sc.table.poi_mass_kg, 1.0, 1e-4, 1e4);
+    sc.table.poi_stiffness_n_per_m = tb.number("poi_stiffness_n_per_m", sc.table.poi_stiffness_n_per_m, 1.0, 1e-3, 1e12);
+    sc.table.poi_damping_n_s_per_m = tb.number("poi_damping_n_s_per_m", sc.table.poi_damping_n_s_per_m, 1.0, 0.0, 1e9);
+    sc.table.substeps = static_cast<int>(tb.integer("substeps", sc.table.substeps, 1.0, 1000.0));
+    tb.finish();
+
+    Section cam(top.get("camera"), "camera");
+    CameraParams& cp = sc.camera;
+    cp.width_px = static_cast<int>(cam.integer("width_px", cp.width_px, 16.0, 4096.0));
+    cp.height_px = static_cast<int>(cam.integer("height_px", cp.height_px, 16.0, 4096.0));
+    cp.pixel_m = cam.number("pixel_um", cp.pixel_m, 1e-6, 1e-3, 1e3);
+    cp.die_size_m = cam.number("die_size_um", cp.die_size_m, 1e-6, 1.0, 1e5);
+    cp.background_grey = cam.number("background_grey", cp.background_grey, 1.0, 0.0, 255.0);
+    cp.die_grey = cam.number("die_grey", cp.die_grey, 1.0, 0.0, 255.0);
+    cp.optics_blur_sigma_px = cam.number("optics_blur_sigma_px", cp.optics_blur_sigma_px, 1.0, 0.0, 50.0);
+    cp.exposure_s = cam.number("exposure_us", cp.exposure_s, 1e-6, 0.0, 1e5);
+    cp.illumination_falloff = cam.number("illumination_falloff", cp.illumination_falloff, 1.0, 0.0, 0.9);
+    cp.illumination_gradient = cam.number("illumination_gradient", cp.illumination_gradient, 1.0, -0.5, 0.5);
+    cp.read_noise_grey = cam.number("read_noise_grey", cp.read_noise_grey, 1.0, 0.0, 255.0);
+    cp.electrons_per_grey = cam.number("electrons_per_grey", cp.electrons_per_grey, 1.0, 0.0, 1e6);
+    cam.finish();
+
+    Section loc(top.get("localizer"), "localizer");
+    LocalizerParams& lp = sc.localizer;
+    lp.pixel_m = cp.pixel_m;
+    lp.die_size_m = cp.die_size_m;
+    lp.subpixel = loc.boolean("subpixel", lp.subpixel);
+    lp.size_tolerance = loc.number("size_tolerance", lp.size_tolerance, 1.0, 1e-3, 0.99);
+    lp.canny_low = loc.number("canny_low", lp.canny_low, 1.0, 0.0, 1e4);
+    lp.canny_high = loc.number("canny_high", lp.canny_high, 1.0, 0.0, 1e4);
+    lp.hough_threshold = static_cast<int>(loc.integer("hough_threshold", lp.hough_threshold, 1.0, 1e5));
+    lp.hough_min_length_px = loc.number("hough_min_length_px", lp.hough_min_length_px, 1.0, 1.0, 1e4);
+    lp.hough_max_gap_px = loc.number("hough_max_gap_px", lp.hough_max_gap_px, 1.0, 0.0, 1e4);
+    lp.vertical_tolerance_deg = loc.number("vertical_tolerance_deg", lp.vertical_tolerance_deg, 1.0, 0.0, 45.0);
+    lp.ambiguity_px = loc.number("ambiguity_px", lp.ambiguity_px, 1.0, 0.0, 1e4);
+    sc.localizer_sigma_m = loc.number("sigma_um", sc.localizer_sigma_m, 1e-6, 1e-6, 1e4);
+    loc.finish();
 
     EstimatorParams& ep = sc.estimator;
     Section es(top.get("estimator"), "estimator");
@@ -256,7 +324,7 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
     ep.h_vision_s = sc.h_vision_s;
     ep.tau_vision_s = sc.tau_vision_s;
     ep.sigma_encoder_m = sc.sigma_encoder_m;
-    ep.sigma_vision_m = sc.sigma_vision_m;
+    sc.set_machine(sc.machine);  // R_v: the noise of what the filter receives
     ep.sigma_force_n = sc.force_noise_n;
     if (sc.tau_vision_jitter_s > 0.0 && ep.history_s == 0.0) {
       ep.history_s = 2.0 * (sc.tau_vision_s + sc.tau_vision_jitter_s) + 2.0 * sc.h_vision_s + 2e-3;
@@ -288,6 +356,7 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
     sc.ilc.reg_position = il.number("reg_position", sc.ilc.reg_position, 1.0, 0.0, 1e12);
     sc.ilc.reg_offset = il.number("reg_offset", sc.ilc.reg_offset, 1.0, 0.0, 1e12);
     sc.ilc.learn_coulomb = il.boolean("learn_coulomb", sc.ilc.learn_coulomb);
+    sc.ilc.initial_from_model = il.boolean("initial_from_model", sc.ilc.initial_from_model);
     il.finish();
 
     if (top.has("seed_table1")) {

@@ -37,6 +37,7 @@ struct BasisIlcParams {
   double reg_position = 1.0;            //!< relative Wdtheta of k_s, >= 0
   double reg_offset = 1.0;              //!< relative Wdtheta of k_so, >= 0
   bool learn_coulomb = false;           //!< learn k_C (the seed fixes k_C = 0)
+  bool initial_from_model = true;       //!< start from theta_0 = [0, m, c_v, 0, 0, 0] of the model, not 0
 
   void validate(const std::string& prefix = "ilc") const;
 };

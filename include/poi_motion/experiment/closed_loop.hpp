@@ -10,13 +10,16 @@
 // reference with the die (no error step early in the move) and its end stays
 // on the target.  e = z_hat - r (eq. 21), u = PID(e) + psi theta.
 //
-// run_closed_loop simulates the machine of the first seed without ODE or
-// images: the exact ZOH plant with a force noise, an encoder (5 nm), a camera
-// that measures the die under it with N(0, sigma_vision^2) every h_vision,
-// released tau_vision later (plus jitter), frame drops, outliers (a
-// neighbouring die) and slips.
+// run_closed_loop simulates the machine of the first seed, either synthetic
+// (the exact ZOH plant with a force noise; a camera that measures the die
+// under it with N(0, sigma_vision^2)) or full (the ODE table; frames rendered
+// with a ROI placed on the predicted die position and measured by the die
+// localiser).  Both: an encoder (5 nm), frames every h_vision released
+// tau_vision later (plus jitter), frame drops, slips, drift, vibration; the
+// synthetic camera also reports outliers (a neighbouring die).
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -75,8 +78,15 @@ class PoiController {
 //! One sample of the recorded time series.
 struct TickRecord {
   double t_s, z_true_m, z_hat_m, z_encoder_die_m, vision_m, vision_capture_s, r_m, u_n, ff_n,
-      offset_hat_m, offset_sigma_m;
+      offset_hat_m, offset_sigma_m, acc_poi_m_per_s2;
   int die, mode;
+};
+
+//! Where the wall-clock time of a run went [s].
+struct RunTiming {
+  double total_s = 0.0, simulated_s = 0.0;
+  double plant_s = 0.0, render_s = 0.0, localize_s = 0.0, controller_s = 0.0;
+  double real_time_factor() const { return total_s > 0.0 ? simulated_s / total_s : 0.0; }
 };
 
 struct RunResult {
@@ -84,6 +94,8 @@ struct RunResult {
   std::vector<TickRecord> series;            //!< empty unless asked for
   EstimatorDiagnostics diagnostics;
   std::vector<BasisFunctionIlc::Theta> theta;  //!< feedforward parameters used in each iteration
+  std::array<std::uint64_t, 5> vision_status{};  //!< full machine: localiser results by DieStatus
+  RunTiming timing;
 };
 
 struct RunOptions {

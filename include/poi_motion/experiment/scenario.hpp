@@ -14,6 +14,9 @@
 #include "poi_motion/control/trajectory.hpp"
 #include "poi_motion/estimation/multirate_kf.hpp"
 #include "poi_motion/model.hpp"
+#include "poi_motion/sim/camera.hpp"
+#include "poi_motion/sim/ode_table.hpp"
+#include "poi_motion/vision/die_localizer.hpp"
 
 namespace poi_motion {
 
@@ -23,6 +26,14 @@ struct SlipEvent {
   double time_s = 0.0;    //!< from the start of the run [s]
   double amount_m = 0.0;  //!< change of the die's offset [m]
 };
+
+//! Which machine the closed loop runs on.
+enum class Machine {
+  kSynthetic,  //!< exact ZOH plant, vision = true die position + N(0, sigma_vision^2)
+  kFull,       //!< ODE table, rendered camera frames, the die localiser
+};
+const char* to_string(Machine m);
+Machine parse_machine(const std::string& s, const std::string& field);
 
 //! The seed's Table I row for this setting, printed beside our figures.
 struct SeedTable {
@@ -52,6 +63,16 @@ struct Scenario {
   double frame_drop_probability = 0.0;
   double outlier_probability = 0.0;      //!< localiser reports a neighbouring die
   std::vector<SlipEvent> slips;
+  double drift_m_per_s = 0.0;            //!< every die's offset drifts at this rate (full and synthetic)
+  double vibration_amplitude_m = 0.0;    //!< vibration of the point of interest, amplitude [m]
+  double vibration_frequency_hz = 0.0;   //!< and frequency [Hz]
+  double accelerometer_noise_density = 0.0;  //!< at the POI [m/s^2/sqrt(Hz)] (recorded only)
+
+  Machine machine = Machine::kSynthetic;
+  TableParams table;                     //!< full machine: the ODE table (plant fields from `plant`)
+  CameraParams camera;                   //!< full machine: the renderer
+  LocalizerParams localizer;             //!< full machine: the die localiser
+  double localizer_sigma_m = 0.05e-6;    //!< full machine: the localiser's accuracy (bench_vision: 0.043 um), the filter's R_v
 
   MassDamperParams plant;                //!< the true plant (and the filter's model)
   double force_noise_n = 0.02;           //!< process force noise on the true plant [N]
@@ -62,6 +83,9 @@ struct Scenario {
   BasisIlcParams ilc;
   SeedTable seed_table;
 
+  //! Selects the machine; the filter's R_v follows (sigma_vision on the
+  //! synthetic machine, the localiser's accuracy on the full one).
+  void set_machine(Machine m);
   int ticks_per_iteration() const;
   int total_ticks() const { return ticks_per_iteration() * static_cast<int>(offsets_m.size()); }
   //! Throws ConfigError naming the key.
