@@ -2,7 +2,8 @@
 # The README's experiment command: installs what it needs, builds, runs a
 # scenario (Scenario 1 at h_vision = 1 ms by default) in the single-process
 # closed loop with the paper-faithful and encoder-only estimators beside ours,
-# over 200 Monte Carlo seeds, and writes the report to results/<scenario>/.
+# then on the synthetic and the full simulated machine side by side, over 200
+# Monte Carlo seeds each, and writes the report to results/<scenario>/.
 #   scripts/run_experiment.sh [config/scenarioN_hvM.yaml] [extra poi_run options]
 source "$(dirname "$0")/common.sh"
 scenario=${1:-$POI_REPO/config/scenario1_hv1.yaml}
@@ -14,5 +15,9 @@ mkdir -p "$out"
 run="$POI_REPO/install/poi_motion/lib/poi_motion/poi_run"
 "$run" "$scenario" --compare --seeds 200 --csv "$out/series.csv" "$@" | tee "$out/table.txt"
 "$run" "$scenario" --compare --seeds 200 --json "$@" > "$out/metrics.json"
+# The same scenario on the synthetic and on the full simulated machine.
+"$run" "$scenario" --machine both --seeds 200 --csv "$out/series_full.csv" "$@" | tee "$out/machines.txt"
+"$run" "$scenario" --machine both --seeds 200 --json "$@" > "$out/machines.json"
 echo
-echo "report: $out/table.txt (per-die tables), $out/metrics.json, $out/series.csv (time series, SI units)"
+echo "report: $out/table.txt (estimators, per-die tables), $out/machines.txt (synthetic vs full machine),"
+echo "        $out/metrics.json, $out/machines.json, $out/series.csv, $out/series_full.csv (time series, SI units)"

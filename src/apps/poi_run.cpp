@@ -331,12 +331,17 @@ int main(int argc, char** argv) {
       }
       RunOptions o;
       o.seed = seed;
-      o.record_series = !csv.empty() && all.empty();
+      // --machine both records the full machine; otherwise the configured estimator.
+      o.record_series = !csv.empty() && all.size() == (both ? variants.size() - 1 : 0);
       vr.single = run_closed_loop(v.sc, o);
       if (seeds > 0) vr.mc = monte_carlo(v.sc, seed, seeds);
       all.push_back(std::move(vr));
     }
-    if (!csv.empty() && !all.empty()) write_csv(csv, all.front().single);
+    const VariantResult* recorded = nullptr;
+    for (const VariantResult& vr : all) {
+      if (!vr.single.series.empty()) recorded = &vr;
+    }
+    if (!csv.empty() && recorded) write_csv(csv, recorded->single);
     if (json) {
       print_json(all, base, seed);
       return 0;
@@ -365,7 +370,7 @@ int main(int argc, char** argv) {
           vr.v.sc.estimator.threshold_used_m() * 1e6, static_cast<unsigned long long>(g.threshold_corrections),
           static_cast<unsigned long long>(g.frames_fused), vr.v.sc.sigma_vision_m * 1e6);
     }
-    if (!csv.empty()) std::printf("\ntime series of '%s' written to %s\n", all.front().v.label.c_str(), csv.c_str());
+    if (recorded) std::printf("\ntime series of '%s' written to %s\n", recorded->v.label.c_str(), csv.c_str());
     return 0;
   } catch (const ConfigError& e) {
     std::fprintf(stderr, "poi_run: %s\n", e.what());
