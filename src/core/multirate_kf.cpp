@@ -146,6 +146,8 @@ void MultiRateKalmanFilter::init(const EstimatorParams& params, const Vec& x0) {
   threshold_m_ = p_.threshold_used_m();
   const double timeout = p_.vision_timeout_s > 0.0 ? p_.vision_timeout_s : 3.0 * p_.h_vision_s + p_.tau_vision_s;
   vision_timeout_ticks_ = static_cast<int>(std::ceil(timeout / p_.h_encoder_s - 1e-9));
+  hv_ticks_ = static_cast<std::int64_t>(std::ceil(p_.h_vision_s / p_.h_encoder_s - 1e-9));  // eq. 10
+  tau_ticks_ = static_cast<std::int64_t>(std::ceil(p_.tau_vision_s / p_.h_encoder_s - 1e-9));  // eq. 11
 
   x_ = x0;
   if (!bias_modelled()) x_(2) = 0.0;
@@ -270,10 +272,8 @@ void MultiRateKalmanFilter::tick(double u_prev_n, double z_encoder_m) {
   if (diag_.frames_fused > fused_before) {
     diag_.mode = 3;
   } else {
-    const auto hv = static_cast<std::int64_t>(std::ceil(p_.h_vision_s / p_.h_encoder_s - 1e-9));
-    const auto tv = static_cast<std::int64_t>(std::ceil(p_.tau_vision_s / p_.h_encoder_s - 1e-9));
-    const std::int64_t phase = diag_.last_fused_capture_tick < 0 ? k_ : (since % hv);
-    diag_.mode = (phase < tv && !diag_.vision_lost) ? 2 : 1;
+    const std::int64_t phase = diag_.last_fused_capture_tick < 0 ? k_ : (since % hv_ticks_);
+    diag_.mode = (phase < tau_ticks_ && !diag_.vision_lost) ? 2 : 1;
   }
 }
 

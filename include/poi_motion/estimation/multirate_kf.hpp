@@ -249,6 +249,8 @@ class MultiRateKalmanFilter {
   double gate_nis_ = 0.0;
   double threshold_m_ = 0.0;
   int vision_timeout_ticks_ = 0;
+  std::int64_t hv_ticks_ = 1;   //!< h_v of eq. 10
+  std::int64_t tau_ticks_ = 0;  //!< tau_v of eq. 11
 
   Vec x_ = Vec::Zero();
   Mat P_ = Mat::Identity();
