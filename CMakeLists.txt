@@ -30,6 +30,7 @@ add_library(poi_motion_core
   src/core/model.cpp
   src/core/statistics.cpp
   src/core/multirate_kf.cpp
+  src/core/rts_smoother.cpp
   src/core/pid.cpp
   src/core/trajectory.cpp
   src/core/basis_ilc.cpp
@@ -83,6 +84,7 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
   poi_add_gtest(test_model test/test_model.cpp)
   poi_add_gtest(test_statistics test/test_statistics.cpp)
   poi_add_gtest(test_multirate_kf test/test_multirate_kf.cpp)
+  poi_add_gtest(test_rts_smoother test/test_rts_smoother.cpp)
   poi_add_gtest(test_pid test/test_pid.cpp)
   poi_add_gtest(test_trajectory test/test_trajectory.cpp)
   poi_add_gtest(test_basis_ilc test/test_basis_ilc.cpp)
