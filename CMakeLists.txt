@@ -37,6 +37,7 @@ add_library(poi_motion_core
   src/core/metrics.cpp
   src/core/scenario.cpp
   src/core/closed_loop.cpp
+  src/core/simulated_machine.cpp
   src/core/ode_table.cpp
   src/core/camera.cpp
   src/core/die_localizer.cpp

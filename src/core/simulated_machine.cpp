@@ -1,0 +1,122 @@
+#include "poi_motion/experiment/simulated_machine.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+namespace poi_motion {
+
+namespace {
+int ceil_ticks(double t_s, double h_s) { return static_cast<int>(std::ceil(t_s / h_s - 1e-9)); }
+using Clock = std::chrono::steady_clock;
+double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+}  // namespace
+
+SimulatedMachine::SimulatedMachine(const Scenario& sc, std::uint64_t seed)
+    : sc_(sc),
+      ticks_per_iteration_(sc.ticks_per_iteration()),
+      hv_(ceil_ticks(sc.h_vision_s, sc.h_encoder_s)),
+      tau_ticks_(ceil_ticks(sc.tau_vision_s, sc.h_encoder_s)),
+      model_(discretize(sc.plant, sc.h_encoder_s)),
+      rng_enc_(derive_seed(seed, 1)),
+      rng_vis_(derive_seed(seed, 2)),
+      rng_force_(derive_seed(seed, 3)),
+      rng_event_(derive_seed(seed, 4)),
+      rng_acc_(derive_seed(seed, 5)) {
+  sc_.validate();
+  if (sc_.machine == Machine::kFull) {
+    ode_ = std::make_unique<OdeTable>(sc_.table, sc_.h_encoder_s);
+    camera_ = std::make_unique<CameraRenderer>(sc_.camera);
+    scene_.reserve(8);
+  }
+}
+
+SimulatedMachine::~SimulatedMachine() = default;
+
+void SimulatedMachine::begin_tick(std::int64_t k) {
+  k_ = k;
+  die_ = static_cast<int>(k / ticks_per_iteration_);
+}
+
+double SimulatedMachine::true_offset_m(int die, double t) const {
+  double o = sc_.offsets_m[static_cast<std::size_t>(die)] + sc_.drift_m_per_s * t;
+  for (const SlipEvent& s : sc_.slips) {
+    if (s.die == die + 1 && t >= s.time_s) o += s.amount_m;
+  }
+  return o + sc_.vibration_amplitude_m * std::sin(2.0 * M_PI * sc_.vibration_frequency_hz * t);
+}
+
+double SimulatedMachine::die_position_m(int die, double t) const {
+  return poi_position_m() - die * sc_.pitch_m + true_offset_m(die, t);
+}
+
+double SimulatedMachine::table_position_m() const { return ode_ ? ode_->table_position_m() : x_(0); }
+double SimulatedMachine::poi_position_m() const { return ode_ ? ode_->poi_position_m() : x_(0); }
+double SimulatedMachine::poi_velocity_m_per_s() const { return ode_ ? ode_->poi_velocity_m_per_s() : x_(1); }
+double SimulatedMachine::poi_acceleration_m_per_s2() const { return ode_ ? ode_->poi_acceleration_m_per_s2() : acc_; }
+
+double SimulatedMachine::accelerometer() {
+  const double sigma = sc_.accelerometer_noise_density * std::sqrt(0.5 / sc_.h_encoder_s);
+  return poi_acceleration_m_per_s2() + (sigma > 0.0 ? sigma * rng_acc_.normal() : 0.0);
+}
+
+Capture SimulatedMachine::capture(double predicted_poi_table_m, cv::Mat& frame) {
+  Capture c;
+  if (k_ % hv_ != 0) return c;
+  const double h = sc_.h_encoder_s;
+  const double t = time_s();
+  c.capture_tick = k_;
+  c.die = die_;
+  c.d_nom_m = d_nom_m();
+  // Every random number is drawn whatever happens to the frame, so settings
+  // do not shift the streams.
+  const double noise = sc_.sigma_vision_m * rng_vis_.normal();
+  const double u_drop = rng_event_.uniform(), u_out = rng_event_.uniform(), u_sign = rng_event_.uniform(),
+               u_jit = rng_event_.uniform();
+  const int jitter = sc_.tau_vision_jitter_s > 0.0 ? ceil_ticks(u_jit * sc_.tau_vision_jitter_s, h) : 0;
+  c.release_tick = k_ + tau_ticks_ + jitter;
+  if (u_drop < sc_.frame_drop_probability) return c;
+  c.captured = true;
+  if (!camera_) {
+    c.synthetic_m = die_position_m(die_, t) + noise;
+    if (u_out < sc_.outlier_probability) c.synthetic_m += (u_sign < 0.5 ? -1.0 : 1.0) * sc_.pitch_m;
+    return c;
+  }
+  // The ROI (a whole-pixel window of the sensor) is placed on the die's
+  // predicted position, so the die nearest its centre is the die under the
+  // camera and its neighbours sit 63 px to either side.
+  const double p = sc_.camera.pixel_m;
+  c.roi_center_m = p * std::round((predicted_poi_table_m + c.d_nom_m) / p);
+  const double half_blur = 0.5 * sc_.camera.exposure_s * poi_velocity_m_per_s();
+  const int n_dies = static_cast<int>(sc_.offsets_m.size());
+  scene_.clear();
+  for (int j = std::max(0, die_ - 3); j <= std::min(n_dies - 1, die_ + 3); ++j) {
+    const double xj = die_position_m(j, t) - c.roi_center_m;
+    scene_.push_back({xj - half_blur, xj + half_blur, 0.0});
+  }
+  const auto t0 = Clock::now();
+  camera_->render(scene_, rng_vis_, frame);
+  render_s_ += seconds_since(t0);
+  return c;
+}
+
+double SimulatedMachine::encoder() {
+  double z = table_position_m() + sc_.sigma_encoder_m * rng_enc_.normal();
+  if (sc_.encoder_resolution_m > 0.0) z = sc_.encoder_resolution_m * std::round(z / sc_.encoder_resolution_m);
+  return z;
+}
+
+void SimulatedMachine::apply_force(double u_n) {
+  const auto t0 = Clock::now();
+  const double f = u_n + sc_.force_noise_n * rng_force_.normal();
+  if (ode_) {
+    ode_->step(f);
+  } else {
+    const Eigen::Vector2d next = model_.F * x_ + model_.G * f;
+    acc_ = (next(1) - x_(1)) / model_.h_s;
+    x_ = next;
+  }
+  plant_s_ += seconds_since(t0);
+}
+
+}  // namespace poi_motion
