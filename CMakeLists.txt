@@ -8,11 +8,18 @@ endif()
 option(POI_MOTION_BUILD_TESTS "Build the gtest and Python test suites" ON)
 option(POI_MOTION_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
 
-# catkin only describes the package to ROS; the core below never links it.
-find_package(catkin REQUIRED)
+# catkin describes the package to ROS and builds the wrapper; the core
+# library below never links it.
+set(POI_ROS_COMPONENTS roscpp std_msgs sensor_msgs diagnostic_msgs rosgraph_msgs nodelet tf2_ros cv_bridge
+    image_transport)
+find_package(catkin REQUIRED COMPONENTS message_generation ${POI_ROS_COMPONENTS})
+add_message_files(FILES
+  EncoderSample.msg FrameInfo.msg DieMeasurement.msg ForceCommand.msg StateEstimate.msg TrialSummary.msg)
+generate_messages(DEPENDENCIES std_msgs sensor_msgs)
 catkin_package(
   INCLUDE_DIRS include
-  LIBRARIES poi_motion_core
+  LIBRARIES poi_motion_core poi_motion_ros
+  CATKIN_DEPENDS message_runtime ${POI_ROS_COMPONENTS}
 )
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
@@ -31,6 +38,7 @@ add_library(poi_motion_core
   src/core/statistics.cpp
   src/core/multirate_kf.cpp
   src/core/rts_smoother.cpp
+  src/core/complementary_filter.cpp
   src/core/pid.cpp
   src/core/trajectory.cpp
   src/core/basis_ilc.cpp
@@ -51,6 +59,36 @@ target_link_libraries(poi_motion_core PUBLIC Eigen3::Eigen ${OpenCV_LIBS} PRIVAT
 target_include_directories(poi_motion_core SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 target_compile_options(poi_motion_core PRIVATE ${POI_MOTION_WARNINGS})
 set_target_properties(poi_motion_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+# ---------------------------------------------------------------------------
+# ROS 1 wrapper: thin nodes and nodelets over the core.  Debian's pluginlib is
+# the ROS 2 one, with its headers under /usr/include/{pluginlib,class_loader}.
+add_library(poi_motion_ros
+  src/ros/params.cpp
+  src/ros/table_sim_ros.cpp
+  src/ros/vision_ros.cpp
+  src/ros/controller_ros.cpp
+  src/ros/nodelets.cpp
+)
+target_include_directories(poi_motion_ros PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  ${catkin_INCLUDE_DIRS} /usr/include/pluginlib /usr/include/class_loader /usr/include/rcpputils /usr/include/rcutils)
+target_link_libraries(poi_motion_ros PUBLIC poi_motion::core ${catkin_LIBRARIES})
+target_compile_options(poi_motion_ros PRIVATE ${POI_MOTION_WARNINGS})
+add_dependencies(poi_motion_ros ${PROJECT_NAME}_generate_messages_cpp)
+foreach(node table_sim vision controller)
+  add_executable(${node}_node src/ros/${node}_node.cpp)
+  target_link_libraries(${node}_node PRIVATE poi_motion_ros)
+  target_compile_options(${node}_node PRIVATE ${POI_MOTION_WARNINGS})
+  set_target_properties(${node}_node PROPERTIES INSTALL_RPATH "$ORIGIN/..")
+  install(TARGETS ${node}_node RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+endforeach()
+install(TARGETS poi_motion_ros
+  ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
+  LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION})
+install(FILES nodelet_plugins.xml DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+install(DIRECTORY launch/ DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION}/launch)
+install(PROGRAMS scripts/ros_report.py DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 
 # Single-process closed-loop runner.
 add_executable(poi_run src/apps/poi_run.cpp)
@@ -86,6 +124,7 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
   poi_add_gtest(test_statistics test/test_statistics.cpp)
   poi_add_gtest(test_multirate_kf test/test_multirate_kf.cpp)
   poi_add_gtest(test_rts_smoother test/test_rts_smoother.cpp)
+  poi_add_gtest(test_complementary_filter test/test_complementary_filter.cpp)
   poi_add_gtest(test_pid test/test_pid.cpp)
   poi_add_gtest(test_trajectory test/test_trajectory.cpp)
   poi_add_gtest(test_basis_ilc test/test_basis_ilc.cpp)
@@ -101,6 +140,19 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
   add_test(NAME test_model_scipy
     COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_model_scipy.py
             $<TARGET_FILE:poi_run>)
+  # SciPy oracle of the Butterworth design and the zero-phase filters.
+  add_executable(poi_filter_tool src/apps/poi_filter_tool.cpp)
+  target_link_libraries(poi_filter_tool PRIVATE poi_motion::core)
+  target_compile_options(poi_filter_tool PRIVATE ${POI_MOTION_WARNINGS})
+  add_test(NAME test_complementary_scipy
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_complementary_scipy.py
+            $<TARGET_FILE:poi_filter_tool>)
+
+  # The ROS pipeline (starts its own master through rostest).
+  find_package(rostest REQUIRED)
+  add_rostest(test/pipeline.test ARGS poi_run:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}/poi_run
+              DEPENDENCIES poi_run table_sim_node vision_node controller_node poi_motion_ros)
+
   add_test(NAME test_full_machine_targets
     COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_full_machine_targets.py
             $<TARGET_FILE:poi_run> ${CMAKE_CURRENT_SOURCE_DIR}/config)

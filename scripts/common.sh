@@ -6,6 +6,9 @@ export PATH=/usr/bin:/bin:/usr/sbin:/sbin:$PATH
 POI_REPO=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 export POI_REPO
 POI_JOBS=${POI_JOBS:-$(nproc)}
+# The ROS master and every node listen on the loopback address only.
+export ROS_HOSTNAME=${ROS_HOSTNAME:-localhost}
+export ROS_MASTER_URI=${ROS_MASTER_URI:-http://127.0.0.1:11311}
 
 poi_build() {
   bash "$POI_REPO/scripts/install_deps.sh"

@@ -15,6 +15,10 @@ PACKAGES=(
   libeigen3-dev libyaml-cpp-dev libopencv-dev libode-dev
   libgtest-dev libbenchmark-dev
   python3-numpy python3-scipy python3-yaml
+  ros-base-dev libroscpp-dev python3-rospy python3-rostest librostest-dev librosbag-dev python3-rosbag
+  libnodeletlib-dev libnodelet-dev libtf2-ros-dev libcv-bridge-dev libimage-transport-dev
+  ros-message-generation ros-message-runtime libstd-msgs-dev libsensor-msgs-dev libdiagnostic-msgs-dev
+  libgeometry-msgs-dev libros-rosgraph-msgs-dev python3-roslaunch
 )
 
 missing=()

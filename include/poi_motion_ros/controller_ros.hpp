@@ -1,0 +1,135 @@
+// ROS wrapper of the fixed-step controller: estimator (multi-rate Kalman
+// filter), PID and ILC feedforward at h_encoder (poi_motion::PoiController).
+//
+// Subscribes  encoder (poi_motion/EncoderSample), one per tick k;
+//             vision/measurement (poi_motion/DieMeasurement).
+// Publishes   vision/ack (std_msgs/UInt64): the number of DieMeasurement messages
+//             received so far, at once on every one (after it is stored);
+//             command (poi_motion/ForceCommand; the simulator applies it) and state_estimate
+//             (poi_motion/StateEstimate), one each per encoder sample;
+//             /diagnostics (diagnostic_msgs/DiagnosticArray) every
+//             ~diagnostics_period_s of simulated time.
+// Parameters  the scenario (~scenario_file, ~machine, ~seed: load_scenario_from_params;
+//             ~machine must match the simulator's: it selects R_v);
+//             ~wall_clock (bool, default false): measure the tick period jitter
+//             and the deadline misses (callback time > h_encoder) on the wall clock;
+//             ~diagnostics_period_s (double in [0, 1e6], default 0.1; 0 = none).
+//
+// Order of one tick k, as run_closed_loop (src/core/closed_loop.cpp) does it,
+// so a lock-step ROS run equals the single-process run bit for bit:
+//   first tick of a die: begin_die(die_nominal_m);
+//   push_vision() of every stored FOUND measurement with release_tick <= k,
+//   oldest capture first, as VisionSample{capture_tick * h, position_m - die_nominal_m};
+//   u = tick(encoder position); publish.
+// Lock-step contract with the simulator: before it publishes encoder k it waits
+// until vision/ack has counted every measurement with release_tick <= k.
+// A gap in the encoder ticks is filled with encoder-less ticks (the estimator
+// predicts), so the filter's clock stays on the simulator's; an old or repeated
+// tick is ignored.  Both are counted and logged.
+//
+// Threading: the callbacks lock one mutex (uncontended in a single-threaded
+// spinner), so a multi-threaded callback queue is safe too.  The core tick
+// allocates nothing; the wrapper allocates the published messages.
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <mutex>
+#include <vector>
+
+#include <ros/ros.h>
+
+// The message package and the core share the namespace poi_motion, and both
+// name a type DieMeasurement (the generated message typedef, the localiser's
+// result struct).  The message is included with its typedef renamed:
+// poi_motion::DieMeasurementMsg (DieMeasurementPtr / ConstPtr keep their names).
+// Every file that includes the core must include the message this way.
+#ifndef POI_MOTION_MESSAGE_DIEMEASUREMENT_H
+#define DieMeasurement DieMeasurementMsg
+#include <poi_motion/DieMeasurement.h>
+#undef DieMeasurement
+#endif
+
+#include <poi_motion/EncoderSample.h>
+
+#include "poi_motion/experiment/closed_loop.hpp"
+
+namespace poi_motion_ros {
+
+class ControllerRos {
+ public:
+  //! Not real-time safe.  Loads and validates the parameters, builds the
+  //! controller, advertises and subscribes.  Throws (ConfigError,
+  //! std::runtime_error) with a message naming the parameter on bad input.
+  ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh);
+
+  //! The core controller (read it only while no callback runs).
+  const poi_motion::PoiController& controller() const { return ctl_; }
+  //! DieMeasurement messages received so far.
+  std::uint64_t measurements_received() const;
+  //! Encoder samples processed so far.
+  std::uint64_t ticks() const;
+
+ private:
+  //! A FOUND measurement waiting for its release tick.
+  struct Pending {
+    std::uint64_t capture_tick = 0;   //!< k of the capture
+    std::uint64_t release_tick = 0;   //!< first tick that may use it
+    poi_motion::VisionSample sample;  //!< in table coordinates, capture time capture_tick * h [s]
+  };
+
+  using Clock = std::chrono::steady_clock;
+
+  static constexpr std::size_t kPendingCapacity = 256;  //!< measurements in flight before the list reallocates
+  static constexpr std::size_t kPeriodRing = 8192;      //!< wall-clock tick periods kept (~1 s at 8 kHz)
+
+  ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_motion::Scenario& sc);
+
+  void on_encoder(const poi_motion::EncoderSampleConstPtr& msg);
+  void on_measurement(const poi_motion::DieMeasurementConstPtr& msg);
+  //! Stores a FOUND, finite measurement; returns the received count to acknowledge.
+  std::uint64_t handle_measurement(const poi_motion::DieMeasurementMsg& m);
+  //! One encoder sample: gap filling, begin_die, step, outputs.
+  void handle_encoder(const poi_motion::EncoderSample& e, Clock::time_point arrival);
+  //! Fuses the released measurements and runs the core tick k; returns the force [N].
+  double step(std::uint64_t k, double z_encoder_m);
+  void publish_outputs(const poi_motion::EncoderSample& e, double u_n);
+  void record_period(Clock::time_point arrival);
+  void publish_diagnostics(std::uint64_t k);
+
+  ros::NodeHandle nh_;                 //!< topics
+  ros::NodeHandle pnh_;                //!< parameters
+  poi_motion::PoiController ctl_;      //!< estimator, PID, ILC
+  double h_encoder_s_ = 0.0;           //!< base period [s]
+  bool wall_clock_ = false;            //!< ~wall_clock
+  std::uint64_t diagnostics_ticks_ = 0;  //!< ticks between diagnostics; 0 = none
+
+  ros::Subscriber encoder_sub_;        //!< encoder
+  ros::Subscriber measurement_sub_;    //!< vision/measurement
+  ros::Publisher ack_pub_;             //!< vision/ack
+  ros::Publisher force_pub_;           //!< command
+  ros::Publisher state_pub_;           //!< state_estimate
+  ros::Publisher diagnostics_pub_;     //!< /diagnostics
+
+  mutable std::mutex mutex_;           //!< guards everything below
+  std::vector<Pending> pending_;       //!< by capture tick, oldest first; capacity kPendingCapacity
+  std::uint64_t received_ = 0;         //!< DieMeasurement messages received
+  std::uint64_t next_tick_ = 0;        //!< tick the next encoder sample should carry
+  std::int32_t die_ = 0;               //!< 1-based die of the last begin_die (0: none yet)
+  std::uint64_t encoder_gaps_ = 0;     //!< ticks run without their encoder sample
+  std::uint64_t encoder_stale_ = 0;    //!< old or repeated encoder samples ignored
+
+  std::uint64_t window_start_tick_ = 0;   //!< first tick of the diagnostics window
+  std::uint64_t window_fused_start_ = 0;  //!< frames_fused at its start
+
+  std::vector<double> periods_s_;         //!< wall-clock ring of tick periods [s], kPeriodRing
+  std::vector<double> periods_scratch_s_; //!< for percentiles, preallocated
+  std::size_t period_next_ = 0;           //!< next slot of the ring
+  std::size_t period_count_ = 0;          //!< filled slots
+  Clock::time_point last_arrival_{};      //!< previous encoder callback (wall clock)
+  bool have_last_arrival_ = false;        //!< a period can be measured
+  std::uint64_t deadline_misses_ = 0;     //!< callbacks that took longer than h_encoder
+  double max_callback_s_ = 0.0;           //!< longest callback [s] since start
+};
+
+}  // namespace poi_motion_ros

@@ -1,0 +1,226 @@
+// ROS 1 table simulator: the simulated machine of the first seed
+// (poi_motion::SimulatedMachine, the same code the single-process runner
+// drives) behind topics, run in lock-step with the controller so a ROS run
+// reproduces run_closed_loop bit for bit.
+//
+// Topics (relative to nh unless absolute):
+//   publishes   /clock               rosgraph_msgs/Clock     tick time k h (when /use_sim_time is true;
+//                                                            lock-step requires it)
+//               encoder              poi_motion/EncoderSample one per tick
+//               camera/frame_info    poi_motion/FrameInfo    full machine: right before each frame
+//               camera/image         sensor_msgs/Image       full machine: mono8 ROI, frame_id "camera"
+//               vision/measurement   poi_motion/DieMeasurement synthetic machine (the vision node's topic)
+//               trial_summary        poi_motion/TrialSummary at the end of each die (latched)
+//               truth                poi_motion/StateEstimate true state per tick (only when subscribed)
+//               /tf                  world->table every ~tf_every_n_ticks (1); world->camera, table->die_i every frame
+//   subscribes  command              poi_motion/ForceCommand the controller's answer to encoder k
+//               vision/ack           std_msgs/UInt64         the controller's count of measurements received
+//
+// Lock-step protocol, per tick k (the order of run_closed_loop):
+//   1. begin_tick(k); z_true(k) = die position; capture(predicted, frame) with
+//      `predicted` = ForceCommand(k-1).predicted_poi_table_m (0 at k = 0, the
+//      filter's initial state); a frame is published (FrameInfo + Image, or
+//      the synthetic DieMeasurement) and numbered n = 1, 2, ... in publish order.
+//   2. The encoder of tick k is held until the controller has received every
+//      measurement numbered up to the highest n whose release_tick <= k:
+//      acked = max(vision/ack, ForceCommand.measurements_received) >= that n.
+//      Measurements travel FIFO, so this is exact with jitter too.  A wall
+//      timer (ack_timeout_s) ends a wait that does not complete: the missing
+//      measurements are counted late and written off.
+//   3. /clock = k h (every ~clock_every_n_ticks), then EncoderSample k.
+//   4. ForceCommand k: z_hat(k) = z_hat_m, apply_force(force_n); at the last
+//      tick of a die the metrics (compute_die_metrics, end state at (k+1) h)
+//      go out as TrialSummary; then tick k+1 starts.
+// Everything runs from callbacks (no thread, no blocking wait), so the class
+// works under a single-threaded ros::spin and inside a nodelet manager; the
+// state is locked, so callbacks may also come from several threads.  Lock-step
+// speed is set by the hand-offs between threads: a manager whose nodelets'
+// NodeHandles all use ros::getGlobalCallbackQueue() runs the loop in one
+// thread (about 20x real time here) instead of through nodelet's worker queues.
+//
+// Wall-clock mode (~lockstep false): a steady timer at h_encoder advances one
+// tick per period with the latest command received (a command that has not
+// arrived for the tick is counted missed and the previous force is held);
+// /clock (if /use_sim_time) is the wall time since tick 0; message stamps stay
+// the tick time k h.
+//
+// Not real-time safe (ROS messaging allocates); this is the simulator, not
+// the controller.
+#pragma once
+
+#include <ros/ros.h>
+
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include <geometry_msgs/TransformStamped.h>
+#include <image_transport/image_transport.h>
+#include <opencv2/core.hpp>
+#include <std_msgs/UInt64.h>
+#include <tf2_ros/transform_broadcaster.h>
+
+#include "poi_motion/ForceCommand.h"
+#include "poi_motion/experiment/metrics.hpp"
+#include "poi_motion/experiment/scenario.hpp"
+#include "poi_motion/experiment/simulated_machine.hpp"
+
+namespace poi_motion_ros {
+
+//! The simulator's own parameters (besides ~scenario_file, ~machine, ~seed).
+struct TableSimOptions {
+  bool lockstep = true;                //!< ~lockstep: simulated time, one tick per command
+  double ack_timeout_s = 0.5;          //!< ~ack_timeout_s: wall time to wait for a measurement [s]
+  double start_timeout_s = 10.0;       //!< ~start_timeout_s: wall time to wait for the peers [s]
+  bool publish_accelerometer = false;  //!< ~publish_accelerometer: draw the accelerometer, else send NaN
+                                       //!< (poi_run draws it only when it records a series)
+  bool shutdown_when_done = true;      //!< ~shutdown_when_done: ros::requestShutdown() after the last die
+  int tf_every_n_ticks = 1;            //!< ~tf_every_n_ticks: world->table broadcast decimation
+  int clock_every_n_ticks = 1;         //!< ~clock_every_n_ticks: /clock decimation (every node with
+                                       //!< use_sim_time receives each /clock; message stamps unaffected)
+  bool wait_for_summary_subscriber = false;  //!< ~wait_for_summary_subscriber: tick 0 also waits for a
+                                             //!< subscriber of trial_summary (a reporter or a test)
+  //! Throws poi_motion::ConfigError naming the parameter (`ns`: the private namespace, e.g. "/table_sim/").
+  void validate(const std::string& ns = "~") const;
+};
+
+//! Counters of a run.
+struct TableSimStats {
+  std::int64_t ticks_done = 0;              //!< ticks whose force has been applied
+  std::uint64_t measurements_published = 0;  //!< frames (full) or synthetic measurements sent
+  std::uint64_t measurements_acked = 0;      //!< the controller's count (vision/ack, ForceCommand)
+  std::uint64_t late_measurements = 0;       //!< written off after ack_timeout_s (lock-step)
+  std::uint64_t ack_waits = 0;               //!< ticks whose encoder had to wait for an ack
+  std::uint64_t stale_commands = 0;          //!< commands for another tick than the one in flight
+  std::uint64_t missed_commands = 0;         //!< wall-clock mode: ticks without a fresh command
+  std::uint64_t bad_commands = 0;            //!< non-finite forces (0 N applied instead)
+  double max_timer_lateness_s = 0.0;         //!< wall-clock mode: worst tick-timer lateness [s]
+  double wall_time_s = 0.0;                  //!< from tick 0 to the last force [s]
+};
+
+//! One finished die: the metrics of run_closed_loop (the simulator knows the
+//! truth, not the filter, so offset_error_end_m, offset_sigma_end_m and
+//! frames_fused stay 0) and the frames the camera captured.
+struct TableSimDie {
+  poi_motion::DieMetrics metrics;
+  std::uint64_t frames_captured = 0;
+};
+
+class TableSimRos {
+ public:
+  //! Not real-time safe.  Reads the parameters (ROS_FATAL and throws
+  //! poi_motion::ConfigError on a bad one), builds the machine, advertises,
+  //! subscribes and starts waiting for the peers (controller; vision node on
+  //! the full machine) for at most ~start_timeout_s.
+  TableSimRos(ros::NodeHandle nh, ros::NodeHandle pnh);
+  ~TableSimRos();
+  TableSimRos(const TableSimRos&) = delete;
+  TableSimRos& operator=(const TableSimRos&) = delete;
+
+  //! Accessors lock the state; safe from any thread.
+  bool done() const;
+  bool failed() const;  //!< gave up before tick 0 (no controller within ~start_timeout_s)
+  TableSimStats stats() const;
+  std::vector<TableSimDie> dies() const;  //!< finished dies, in order
+  const poi_motion::Scenario& scenario() const { return sc_; }
+  std::uint64_t seed() const { return seed_; }
+  const TableSimOptions& options() const { return opt_; }
+
+ private:
+  enum class Phase {
+    kWaitingForPeers,    //!< before tick 0
+    kWaitingForAck,      //!< tick k begun, its encoder held until the measurements are in
+    kWaitingForCommand,  //!< encoder k out, waiting for ForceCommand k
+    kDone,
+  };
+  struct InFlight {
+    std::uint64_t seq;          //!< 1-based publish order
+    std::int64_t release_tick;  //!< when the controller must have it
+  };
+
+  static TableSimOptions read_options(const ros::NodeHandle& pnh);
+
+  // Callbacks: each locks the state and calls one member function.
+  void on_command(const poi_motion::ForceCommand::ConstPtr& msg);
+  void on_ack(const std_msgs::UInt64::ConstPtr& msg);
+  void on_ack_timeout(const ros::WallTimerEvent& ev);
+  void on_start_poll(const ros::WallTimerEvent& ev);
+  void on_wall_tick(const ros::SteadyTimerEvent& ev);
+  void on_shutdown_timer(const ros::WallTimerEvent& ev);
+
+  struct Peers {
+    bool controller = false;  //!< encoder subscribed, command published
+    bool all = false;         //!< and vision/ack, the measurement path (vision node or controller)
+                              //!< and, if asked for, a trial_summary subscriber
+    std::string missing;      //!< who is not connected, for the log
+  };
+
+  Peers peers() const;
+  void poll_peers();  //!< start tick 0 when everyone is connected, or give up after ~start_timeout_s
+  void start_run();
+  //! Steps 1-2: starts tick k, publishes its frame, computes the acks needed.
+  void begin_tick(std::int64_t k);
+  //! Step 2-3: publishes encoder k when the acks are in (lock-step), else arms the timeout.
+  void try_advance();
+  void publish_encoder(const ros::Time& clock);
+  //! Step 4: applies the force of the tick in flight; true when the run is over.
+  bool end_tick(double force_n, double z_hat_m);
+  void handle_command(const poi_motion::ForceCommand& cmd);
+  void handle_ack(std::uint64_t count);
+  void handle_ack_timeout();  //!< writes the missing measurements off as late and goes on
+  void wall_tick(double lateness_s);  //!< wall-clock mode: ends the tick in flight, starts the next
+  void note_acked(std::uint64_t count);
+  void finish();
+  void publish_frame(const poi_motion::Capture& cap, const ros::Time& stamp);
+  void publish_tf(const poi_motion::Capture* cap, const ros::Time& stamp);
+  void publish_truth(const ros::Time& stamp);
+  void log_table() const;
+  ros::Time tick_stamp(std::int64_t k) const;  //!< k h as ros::Time (the machine's time_s())
+
+  // Configuration.
+  ros::NodeHandle nh_, pnh_;
+  std::uint64_t seed_ = 1;
+  poi_motion::Scenario sc_;
+  TableSimOptions opt_;
+  bool full_ = false;
+  bool use_sim_time_ = false;  //!< /use_sim_time: this node drives /clock
+  int ticks_per_die_ = 0;
+  std::int64_t total_ticks_ = 0;
+  std::vector<std::string> die_frames_;  //!< "die_1", "die_2", ...
+
+  // Simulation state (guarded by mutex_).
+  mutable std::mutex mutex_;
+  std::unique_ptr<poi_motion::SimulatedMachine> machine_;
+  cv::Mat frame_;
+  Phase phase_ = Phase::kWaitingForPeers;
+  std::int64_t k_ = -1;                  //!< tick in flight
+  double predicted_poi_table_m_ = 0.0;   //!< ForceCommand(k-1).predicted_poi_table_m
+  std::vector<double> z_true_, z_hat_;   //!< this die, per tick [m]
+  std::uint64_t frames_this_die_ = 0;
+  std::vector<InFlight> in_flight_;      //!< published, release tick not reached
+  std::uint64_t required_acks_ = 0;      //!< acks needed before encoder k
+  std::uint64_t written_off_ = 0;        //!< measurements given up on (late)
+  bool ack_timer_armed_ = false;
+  bool failed_ = false;
+  ros::WallTime wait_started_, start_wall_, start_poll_began_;
+  //! Wall-time log throttles.
+  ros::WallTime last_late_warning_, last_stale_warning_, last_bad_force_warning_, last_start_info_;
+  bool have_command_ = false;
+  poi_motion::ForceCommand last_command_;  //!< wall-clock mode: the latest one
+  TableSimStats stats_;
+  std::vector<TableSimDie> dies_;
+  std::vector<geometry_msgs::TransformStamped> tf_;
+
+  // ROS handles, declared last so they go first (no callback outlives the state).
+  ros::Publisher clock_pub_, encoder_pub_, frame_info_pub_, measurement_pub_, summary_pub_, truth_pub_;
+  std::unique_ptr<image_transport::ImageTransport> it_;
+  image_transport::Publisher image_pub_;
+  std::unique_ptr<tf2_ros::TransformBroadcaster> tf_broadcaster_;
+  ros::Subscriber command_sub_, ack_sub_;
+  ros::WallTimer ack_timer_, start_timer_, shutdown_timer_;
+  ros::SteadyTimer wall_tick_timer_;
+};
+
+}  // namespace poi_motion_ros

@@ -1,0 +1,108 @@
+// ROS wrapper of the die localiser: camera frames in, die measurements out.
+//
+// Subscribes  camera/frame_info (poi_motion/FrameInfo) and camera/image
+//             (sensor_msgs/Image mono8, image_transport), paired by header stamp
+//             (the capture time); the simulator publishes the FrameInfo first,
+//             but either may arrive first: the other waits in a small buffer.
+// Publishes   vision/measurement (poi_motion/DieMeasurement), one per frame,
+//             whatever the localiser's status: the controller acknowledges every
+//             message (vision/ack), and the lock-step simulator waits for those.
+//             /diagnostics (diagnostic_msgs/DiagnosticArray) every
+//             ~diagnostics_every_frames frames: statuses and latency.
+// Parameters  the scenario (~scenario_file, ~machine, ~seed: load_scenario_from_params);
+//             ~processing_delay_mode: "sim" (default; release_tick / release_stamp
+//             as the FrameInfo gives them, which makes a run deterministic) or
+//             "wall" (release_stamp = arrival time + measured processing time,
+//             release_tick the first tick at or after it);
+//             ~diagnostics_every_frames (int >= 0, default 100; 0 = none).
+//
+// position_m = roi_center_m + x_m: the same double the single-process loop
+// (run_closed_loop) computes, so a lock-step ROS run reproduces it bit for bit.
+//
+// Threading: the callbacks lock one mutex, so a multi-threaded callback queue
+// is safe (but frames are then not guaranteed to be processed in order).
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include <image_transport/image_transport.h>
+#include <ros/ros.h>
+#include <sensor_msgs/Image.h>
+
+// The message package and the core share the namespace poi_motion, and both
+// name a type DieMeasurement (the generated message typedef, the localiser's
+// result struct).  The message is included with its typedef renamed:
+// poi_motion::DieMeasurementMsg (DieMeasurementPtr / ConstPtr keep their names).
+// Every file that includes the core must include the message this way.
+#ifndef POI_MOTION_MESSAGE_DIEMEASUREMENT_H
+#define DieMeasurement DieMeasurementMsg
+#include <poi_motion/DieMeasurement.h>
+#undef DieMeasurement
+#endif
+
+#include <poi_motion/FrameInfo.h>
+
+#include "poi_motion/experiment/scenario.hpp"
+#include "poi_motion/vision/die_localizer.hpp"
+
+namespace poi_motion_ros {
+
+class VisionRos {
+ public:
+  //! Not real-time safe.  Loads and validates the parameters, builds the
+  //! localiser, advertises and subscribes.  Throws (ConfigError,
+  //! std::runtime_error) with a message naming the parameter on bad input.
+  VisionRos(ros::NodeHandle nh, ros::NodeHandle pnh);
+
+  //! Frames localised and published so far.
+  std::uint64_t frames_processed() const;
+
+  //! Frames or frame infos dropped because their partner never arrived.
+  std::uint64_t frames_unmatched() const;
+
+ private:
+  //! How release_tick / release_stamp are set.
+  enum class DelayMode { kSim, kWall };
+
+  static constexpr std::size_t kMaxWaiting = 64;  //!< frames or infos waiting for their partner
+  static constexpr std::size_t kStatusCount = 5;  //!< values of poi_motion::DieStatus
+
+  VisionRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_motion::Scenario& sc);
+
+  void on_frame_info(const poi_motion::FrameInfoConstPtr& info);
+  void on_image(const sensor_msgs::ImageConstPtr& image);
+  //! Localises one frame and publishes its measurement; `arrival` is when the image arrived.
+  void process(const sensor_msgs::ImageConstPtr& image, const poi_motion::FrameInfo& info,
+               const ros::Time& arrival);
+  void publish_diagnostics();
+
+  ros::NodeHandle nh_;                      //!< topics
+  ros::NodeHandle pnh_;                     //!< parameters
+  poi_motion::DieLocalizer localizer_;      //!< owns its scratch buffers
+  double h_encoder_s_ = 0.0;                //!< base period: release_stamp = release_tick * h [s]
+  DelayMode delay_mode_ = DelayMode::kSim;  //!< ~processing_delay_mode
+  int diagnostics_every_frames_ = 100;      //!< ~diagnostics_every_frames; 0 = no diagnostics
+
+  image_transport::ImageTransport it_;
+  image_transport::Subscriber image_sub_;   //!< camera/image
+  ros::Subscriber info_sub_;                //!< camera/frame_info
+  ros::Publisher measurement_pub_;          //!< vision/measurement
+  ros::Publisher diagnostics_pub_;          //!< /diagnostics
+
+  mutable std::mutex mutex_;                                //!< guards everything below
+  std::map<ros::Time, poi_motion::FrameInfo> infos_;        //!< infos waiting for their image, by stamp
+  //! Images waiting for their info, by stamp, with their arrival time (wall mode).
+  std::map<ros::Time, std::pair<sensor_msgs::ImageConstPtr, ros::Time>> images_;
+  std::uint64_t processed_ = 0;                             //!< frames published
+  std::uint64_t unmatched_ = 0;                             //!< partners dropped from a full buffer
+  std::uint64_t status_counts_[kStatusCount] = {};          //!< results by DieStatus, since start
+  std::uint64_t window_found_ = 0;                          //!< kFound results in the current window
+  std::vector<double> latency_s_;                           //!< processing times of the current window [s]
+  std::vector<double> latency_scratch_s_;                   //!< for percentiles, preallocated
+};
+
+}  // namespace poi_motion_ros

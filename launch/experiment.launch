@@ -1,0 +1,84 @@
+<launch>
+  <!-- The closed loop through ROS: table simulator, vision, controller.
+       Default: nodelets in one manager, simulated time in lock-step (a run
+       gives the numbers of the single-process runner, poi_run). -->
+  <arg name="scenario" default="$(find poi_motion)/config/scenario1_hv1.yaml"/>
+  <arg name="machine" default="full"/>          <!-- synthetic | full -->
+  <arg name="seed" default="1"/>
+  <arg name="h_vision_ms" default=""/>          <!-- empty: the scenario's -->
+  <arg name="fusion" default=""/>               <!-- larsen | repropagate; empty: the scenario's -->
+  <arg name="bias" default=""/>                 <!-- augmented | threshold | threshold_literal | none -->
+  <arg name="nodelets" default="true"/>
+  <arg name="sim_time" default="true"/>         <!-- false: wall-clock real-time mode -->
+  <arg name="record" default="false"/>
+  <arg name="bag" default="/tmp/poi_motion.bag"/>
+  <arg name="report" default=""/>               <!-- a results folder: per-die table and CSV -->
+  <arg name="shutdown_when_done" default="true"/>
+  <arg name="wait_for_summary" default="$(eval report != '')"/>  <!-- hold tick 0 until a summary listener is up -->
+
+  <param name="/use_sim_time" value="$(arg sim_time)"/>
+
+  <group if="$(arg nodelets)">
+    <node pkg="nodelet" type="nodelet" name="poi_manager" args="manager" output="screen" required="true">
+      <param name="num_worker_threads" value="3"/>
+    </node>
+    <node pkg="nodelet" type="nodelet" name="table_sim" args="load poi_motion/TableSimNodelet poi_manager --no-bond"
+          output="screen" required="true">
+      <param name="scenario_file" value="$(arg scenario)"/>
+      <param name="machine" value="$(arg machine)"/>
+      <param name="seed" value="$(arg seed)"/>
+      <param name="h_vision_ms" value="$(arg h_vision_ms)"/>
+      <param name="lockstep" value="$(arg sim_time)"/>
+      <param name="shutdown_when_done" value="$(arg shutdown_when_done)"/>
+      <param name="wait_for_summary_subscriber" value="$(arg wait_for_summary)"/>
+    </node>
+    <node pkg="nodelet" type="nodelet" name="vision" args="load poi_motion/VisionNodelet poi_manager --no-bond"
+          output="screen" if="$(eval machine == 'full')">
+      <param name="scenario_file" value="$(arg scenario)"/>
+      <param name="machine" value="$(arg machine)"/>
+      <param name="h_vision_ms" value="$(arg h_vision_ms)"/>
+    </node>
+    <node pkg="nodelet" type="nodelet" name="controller" args="load poi_motion/ControllerNodelet poi_manager --no-bond"
+          output="screen" required="true">
+      <param name="scenario_file" value="$(arg scenario)"/>
+      <param name="machine" value="$(arg machine)"/>
+      <param name="h_vision_ms" value="$(arg h_vision_ms)"/>
+      <param name="fusion" value="$(arg fusion)"/>
+      <param name="bias" value="$(arg bias)"/>
+      <param name="wall_clock" value="$(eval not sim_time)"/>
+    </node>
+  </group>
+
+  <group unless="$(arg nodelets)">
+    <node pkg="poi_motion" type="table_sim_node" name="table_sim" output="screen" required="true">
+      <param name="scenario_file" value="$(arg scenario)"/>
+      <param name="machine" value="$(arg machine)"/>
+      <param name="seed" value="$(arg seed)"/>
+      <param name="h_vision_ms" value="$(arg h_vision_ms)"/>
+      <param name="lockstep" value="$(arg sim_time)"/>
+      <param name="shutdown_when_done" value="$(arg shutdown_when_done)"/>
+      <param name="wait_for_summary_subscriber" value="$(arg wait_for_summary)"/>
+    </node>
+    <node pkg="poi_motion" type="vision_node" name="vision" output="screen" if="$(eval machine == 'full')">
+      <param name="scenario_file" value="$(arg scenario)"/>
+      <param name="machine" value="$(arg machine)"/>
+      <param name="h_vision_ms" value="$(arg h_vision_ms)"/>
+    </node>
+    <node pkg="poi_motion" type="controller_node" name="controller" output="screen" required="true">
+      <param name="scenario_file" value="$(arg scenario)"/>
+      <param name="machine" value="$(arg machine)"/>
+      <param name="h_vision_ms" value="$(arg h_vision_ms)"/>
+      <param name="fusion" value="$(arg fusion)"/>
+      <param name="bias" value="$(arg bias)"/>
+      <param name="wall_clock" value="$(eval not sim_time)"/>
+    </node>
+  </group>
+
+  <node if="$(eval report != '')" pkg="poi_motion" type="ros_report.py" name="report" output="screen">
+    <param name="folder" value="$(arg report)"/>
+  </node>
+
+  <node if="$(arg record)" pkg="rosbag" type="record" name="record" output="screen"
+        args="-O $(arg bag) --tcpnodelay /clock /encoder /command /estimate /vision/measurement /vision/ack
+              /camera/frame_info /camera/image /trial_summary /diagnostics /tf"/>
+</launch>

@@ -1,0 +1,8 @@
+# The controller's command for one tick (lock-step: answers EncoderSample tick).
+Header header
+uint64 tick
+float64 force_n                  # to hold over the next period [N]
+float64 predicted_poi_table_m    # estimate of the POI in table coordinates (C_v x) for the next ROI [m]
+float64 z_hat_m                  # estimated die position [m]
+float64 r_m                      # die reference [m]
+uint64 measurements_received     # DieMeasurement messages received so far

@@ -1,0 +1,11 @@
+<library path="lib/libpoi_motion_ros">
+  <class name="poi_motion/TableSimNodelet" type="poi_motion_ros::TableSimNodelet" base_class_type="nodelet::Nodelet">
+    <description>ODE (or exact-model) wafer table: encoder, camera frames, /clock, tf; lock-step with the controller.</description>
+  </class>
+  <class name="poi_motion/VisionNodelet" type="poi_motion_ros::VisionNodelet" base_class_type="nodelet::Nodelet">
+    <description>Die localiser on camera frames; publishes delayed die measurements.</description>
+  </class>
+  <class name="poi_motion/ControllerNodelet" type="poi_motion_ros::ControllerNodelet" base_class_type="nodelet::Nodelet">
+    <description>Fixed-step estimator, PID and ILC feedforward at h_encoder.</description>
+  </class>
+</library>

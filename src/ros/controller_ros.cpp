@@ -1,0 +1,286 @@
+#include "poi_motion_ros/controller_ros.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <string>
+
+#include <boost/make_shared.hpp>
+#include <diagnostic_msgs/DiagnosticArray.h>
+#include <poi_motion/ForceCommand.h>
+#include <poi_motion/StateEstimate.h>
+#include <std_msgs/UInt64.h>
+
+#include "poi_motion/validation.hpp"
+#include "poi_motion_ros/params.hpp"
+
+namespace poi_motion_ros {
+
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+bool read_bool(const ros::NodeHandle& pnh, const std::string& name, bool fallback) {
+  if (!pnh.hasParam(name)) return fallback;
+  bool v = fallback;
+  if (!pnh.getParam(name, v)) throw poi_motion::ConfigError(pnh.resolveName(name) + ": must be a boolean");
+  return v;
+}
+
+double read_double(const ros::NodeHandle& pnh, const std::string& name, double fallback, double lo, double hi) {
+  if (!pnh.hasParam(name)) return fallback;
+  double v = fallback;
+  if (!pnh.getParam(name, v)) throw poi_motion::ConfigError(pnh.resolveName(name) + ": must be a number");
+  poi_motion::require_in_range(pnh.resolveName(name), v, lo, hi);
+  return v;
+}
+
+//! q-quantile of v (reordered); no allocation.
+double quantile(std::vector<double>& v, double q) {
+  if (v.empty()) return kNaN;
+  const double pos = std::ceil(q * static_cast<double>(v.size())) - 1.0;
+  const auto i = static_cast<std::size_t>(std::clamp(pos, 0.0, static_cast<double>(v.size() - 1)));
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(i), v.end());
+  return v[i];
+}
+
+diagnostic_msgs::KeyValue kv(const std::string& key, const std::string& value) {
+  diagnostic_msgs::KeyValue k;
+  k.key = key;
+  k.value = value;
+  return k;
+}
+
+std::string fmt(double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.6g", v);
+  return buf;
+}
+
+}  // namespace
+
+ControllerRos::ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh)
+    : ControllerRos(nh, pnh, load_scenario_from_params(pnh)) {}
+
+ControllerRos::ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_motion::Scenario& sc)
+    : nh_(nh), pnh_(pnh), ctl_(sc), h_encoder_s_(sc.h_encoder_s) {
+  wall_clock_ = read_bool(pnh_, "wall_clock", false);
+  const double diag_period_s = read_double(pnh_, "diagnostics_period_s", 0.1, 0.0, 1e6);
+  const long long diag_ticks = diag_period_s > 0.0 ? std::max(1LL, std::llround(diag_period_s / h_encoder_s_)) : 0;
+  diagnostics_ticks_ = static_cast<std::uint64_t>(diag_ticks);
+  pending_.reserve(kPendingCapacity);
+  if (wall_clock_) {
+    periods_s_.assign(kPeriodRing, 0.0);
+    periods_scratch_s_.reserve(kPeriodRing);
+  }
+
+  ack_pub_ = nh_.advertise<std_msgs::UInt64>("vision/ack", 100);
+  force_pub_ = nh_.advertise<poi_motion::ForceCommand>("command", 100);
+  state_pub_ = nh_.advertise<poi_motion::StateEstimate>("state_estimate", 100);
+  if (diagnostics_ticks_ > 0) diagnostics_pub_ = nh_.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
+  // Lock-step: every message is waited for, so Nagle's algorithm would only add delay.
+  const ros::TransportHints hints = ros::TransportHints().tcpNoDelay();
+  measurement_sub_ = nh_.subscribe("vision/measurement", 1000, &ControllerRos::on_measurement, this, hints);
+  encoder_sub_ = nh_.subscribe("encoder", 1000, &ControllerRos::on_encoder, this, hints);
+  ROS_INFO("controller: %s, h_encoder %.6g ms, fusion %s, bias %s, %s clock", sc.name.c_str(), h_encoder_s_ * 1e3,
+           poi_motion::to_string(sc.estimator.fusion), poi_motion::to_string(sc.estimator.bias),
+           wall_clock_ ? "wall" : "simulated");
+}
+
+std::uint64_t ControllerRos::measurements_received() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return received_;
+}
+
+std::uint64_t ControllerRos::ticks() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return next_tick_;
+}
+
+void ControllerRos::on_measurement(const poi_motion::DieMeasurementConstPtr& msg) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto ack = boost::make_shared<std_msgs::UInt64>();
+  ack->data = handle_measurement(*msg);
+  ack_pub_.publish(ack);
+}
+
+void ControllerRos::on_encoder(const poi_motion::EncoderSampleConstPtr& msg) {
+  const Clock::time_point arrival = wall_clock_ ? Clock::now() : Clock::time_point{};
+  std::lock_guard<std::mutex> lock(mutex_);
+  handle_encoder(*msg, arrival);
+  if (wall_clock_) {
+    const double callback_s = std::chrono::duration<double>(Clock::now() - arrival).count();
+    max_callback_s_ = std::max(max_callback_s_, callback_s);
+    if (callback_s > h_encoder_s_) ++deadline_misses_;
+  }
+}
+
+std::uint64_t ControllerRos::handle_measurement(const poi_motion::DieMeasurementMsg& m) {
+  ++received_;
+  if (m.status != poi_motion::DieMeasurementMsg::STATUS_FOUND || !std::isfinite(m.position_m) ||
+      !std::isfinite(m.die_nominal_m)) {
+    return received_;
+  }
+  Pending p;
+  p.capture_tick = m.capture_tick;
+  p.release_tick = m.release_tick;
+  // Exactly run_closed_loop's t = k * h and meas - d_nom.
+  p.sample.capture_time_s = static_cast<double>(m.capture_tick) * h_encoder_s_;
+  p.sample.position_m = m.position_m - m.die_nominal_m;
+  // Kept in capture order (the order run_closed_loop stores them in), also if
+  // the vision node publishes out of order; equal ticks keep their arrival order.
+  const auto at = std::upper_bound(pending_.begin(), pending_.end(), p.capture_tick,
+                                   [](std::uint64_t k, const Pending& q) { return k < q.capture_tick; });
+  if (pending_.size() == pending_.capacity()) {
+    ROS_WARN_THROTTLE(1.0, "controller: %zu measurements in flight; the pending list grows", pending_.size());
+  }
+  pending_.insert(at, p);
+  return received_;
+}
+
+void ControllerRos::handle_encoder(const poi_motion::EncoderSample& e, Clock::time_point arrival) {
+  if (e.tick < next_tick_) {
+    ++encoder_stale_;
+    ROS_WARN_THROTTLE(1.0, "controller: encoder tick %llu after tick %llu: old or repeated, ignored (%llu so far)",
+                      static_cast<unsigned long long>(e.tick), static_cast<unsigned long long>(next_tick_ - 1),
+                      static_cast<unsigned long long>(encoder_stale_));
+    return;
+  }
+  if (wall_clock_) record_period(arrival);
+  if (e.tick > next_tick_) {
+    ROS_WARN_THROTTLE(1.0, "controller: encoder ticks %llu..%llu missing: run encoder-less",
+                      static_cast<unsigned long long>(next_tick_), static_cast<unsigned long long>(e.tick - 1));
+    while (next_tick_ < e.tick) {
+      step(next_tick_, kNaN);
+      ++encoder_gaps_;
+    }
+  }
+  // run_closed_loop: begin_die(d_nom) at the first tick of every iteration,
+  // before the frames of that tick are fused.
+  if (e.first_tick_of_die || e.die != die_) {
+    ctl_.begin_die(e.die_nominal_m);
+    die_ = e.die;
+  }
+  const double u = step(e.tick, e.position_m);
+  publish_outputs(e, u);
+  if (diagnostics_ticks_ > 0 && e.tick + 1 - window_start_tick_ >= diagnostics_ticks_) publish_diagnostics(e.tick);
+}
+
+double ControllerRos::step(std::uint64_t k, double z_encoder_m) {
+  // Release in order, keep the rest in order: no allocation.
+  std::size_t keep = 0;
+  for (std::size_t i = 0; i < pending_.size(); ++i) {
+    if (pending_[i].release_tick <= k) {
+      ctl_.push_vision(pending_[i].sample);
+    } else {
+      pending_[keep++] = pending_[i];
+    }
+  }
+  pending_.resize(keep);
+  const double u = ctl_.tick(z_encoder_m);
+  next_tick_ = k + 1;
+  return u;
+}
+
+void ControllerRos::publish_outputs(const poi_motion::EncoderSample& e, double u_n) {
+  const poi_motion::MultiRateKalmanFilter& kf = ctl_.estimator();
+
+  auto cmd = boost::make_shared<poi_motion::ForceCommand>();
+  cmd->header.stamp = e.header.stamp;
+  cmd->header.frame_id = "table";
+  cmd->tick = e.tick;
+  cmd->force_n = u_n;
+  cmd->predicted_poi_table_m = kf.poi_position_m();
+  cmd->z_hat_m = ctl_.z_hat_m();
+  cmd->r_m = ctl_.r_m();
+  cmd->measurements_received = received_;
+  force_pub_.publish(cmd);
+
+  auto st = boost::make_shared<poi_motion::StateEstimate>();
+  st->header.stamp = e.header.stamp;
+  st->header.frame_id = "table";
+  st->tick = e.tick;
+  st->position_m = kf.table_position_m();
+  st->velocity_m_per_s = kf.state()(1);
+  st->bias_m = kf.poi_offset_m();
+  const poi_motion::MultiRateKalmanFilter::Mat& P = kf.covariance();
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) st->covariance[static_cast<std::size_t>(3 * r + c)] = P(r, c);
+  }
+  st->z_hat_m = ctl_.z_hat_m();
+  st->mode = kf.diagnostics().mode;
+  st->innovation_m = kf.last_vision_outcome().innovation_m;
+  st->nis = kf.last_vision_outcome().nis;
+  state_pub_.publish(st);
+}
+
+void ControllerRos::record_period(Clock::time_point arrival) {
+  if (have_last_arrival_) {
+    periods_s_[period_next_] = std::chrono::duration<double>(arrival - last_arrival_).count();
+    period_next_ = (period_next_ + 1) % periods_s_.size();
+    period_count_ = std::min(period_count_ + 1, periods_s_.size());
+  }
+  last_arrival_ = arrival;
+  have_last_arrival_ = true;
+}
+
+void ControllerRos::publish_diagnostics(std::uint64_t k) {
+  const poi_motion::EstimatorDiagnostics& d = ctl_.estimator().diagnostics();
+  const double window_s = static_cast<double>(k + 1 - window_start_tick_) * h_encoder_s_;
+  const double rate_hz = window_s > 0.0 ? static_cast<double>(d.frames_fused - window_fused_start_) / window_s : 0.0;
+
+  diagnostic_msgs::DiagnosticStatus st;
+  st.name = "poi_motion controller";
+  st.hardware_id = "poi_motion";
+  if (d.vision_lost) {
+    const std::int64_t since_ticks = d.last_fused_capture_tick >= 0
+                                         ? static_cast<std::int64_t>(k) - d.last_fused_capture_tick
+                                         : static_cast<std::int64_t>(k) + 1;
+    const double since_s = static_cast<double>(since_ticks) * h_encoder_s_;
+    st.level = diagnostic_msgs::DiagnosticStatus::WARN;
+    st.message = "encoder-only: no camera frame for " + fmt(since_s * 1e3) + " ms";
+  } else {
+    st.level = diagnostic_msgs::DiagnosticStatus::OK;
+    st.message = "fusing camera frames";
+  }
+  st.values.push_back(kv("tick", std::to_string(k)));
+  st.values.push_back(kv("vision rate [Hz]", fmt(rate_hz)));
+  st.values.push_back(kv("measurements received", std::to_string(received_)));
+  st.values.push_back(kv("frames fused", std::to_string(d.frames_fused)));
+  st.values.push_back(kv("frames gated", std::to_string(d.frames_gated)));
+  st.values.push_back(kv("frames stale die", std::to_string(d.frames_stale_die)));
+  st.values.push_back(kv("frames too old", std::to_string(d.frames_too_old)));
+  st.values.push_back(kv("vision_lost", d.vision_lost ? "true" : "false"));
+  st.values.push_back(kv("slip alarms", std::to_string(d.slip_alarms)));
+  st.values.push_back(kv("mode", std::to_string(d.mode)));
+  st.values.push_back(kv("encoder gaps", std::to_string(encoder_gaps_)));
+  st.values.push_back(kv("encoder stale", std::to_string(encoder_stale_)));
+  if (wall_clock_) {
+    periods_scratch_s_.assign(periods_s_.begin(), periods_s_.begin() + static_cast<std::ptrdiff_t>(period_count_));
+    for (double& p : periods_scratch_s_) p = std::abs(p - h_encoder_s_);
+    const double p50 = quantile(periods_scratch_s_, 0.50), p99 = quantile(periods_scratch_s_, 0.99);
+    const double max = periods_scratch_s_.empty()
+                           ? kNaN
+                           : *std::max_element(periods_scratch_s_.begin(), periods_scratch_s_.end());
+    st.values.push_back(kv("deadline misses", std::to_string(deadline_misses_)));
+    st.values.push_back(kv("callback max [us]", fmt(max_callback_s_ * 1e6)));
+    st.values.push_back(kv("tick jitter p50 [us]", fmt(p50 * 1e6)));
+    st.values.push_back(kv("tick jitter p99 [us]", fmt(p99 * 1e6)));
+    st.values.push_back(kv("tick jitter max [us]", fmt(max * 1e6)));
+    st.values.push_back(kv("tick jitter samples", std::to_string(period_count_)));
+    if (deadline_misses_ > 0 && st.level == diagnostic_msgs::DiagnosticStatus::OK) {
+      st.level = diagnostic_msgs::DiagnosticStatus::WARN;
+      st.message = std::to_string(deadline_misses_) + " deadline misses";
+    }
+  }
+  diagnostic_msgs::DiagnosticArray arr;
+  arr.header.stamp = ros::Time::now();
+  arr.status.push_back(st);
+  diagnostics_pub_.publish(arr);
+
+  window_start_tick_ = k + 1;
+  window_fused_start_ = d.frames_fused;
+}
+
+}  // namespace poi_motion_ros

@@ -1,0 +1,623 @@
+#include "poi_motion_ros/table_sim_ros.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <sstream>
+#include <stdexcept>
+
+#include <boost/make_shared.hpp>
+#include <cv_bridge/cv_bridge.h>
+#include <rosgraph_msgs/Clock.h>
+#include <sensor_msgs/image_encodings.h>
+
+#include "poi_motion/EncoderSample.h"
+#include "poi_motion/FrameInfo.h"
+#include "poi_motion/StateEstimate.h"
+#include "poi_motion/TrialSummary.h"
+#include "poi_motion/validation.hpp"
+#include "poi_motion_ros/params.hpp"
+
+// The message poi_motion/DieMeasurement is generated as poi_motion::DieMeasurement,
+// the name the core already gives the localiser's result
+// (poi_motion/vision/die_localizer.hpp, included through the scenario).  As in
+// controller_ros.hpp and vision_ros.hpp, the message's typedef is renamed
+// poi_motion::DieMeasurementMsg (same template, same wire type and MD5, so the
+// nodelets still share messages without copies).
+#define DieMeasurement DieMeasurementMsg
+#include "poi_motion/DieMeasurement.h"
+#undef DieMeasurement
+
+namespace poi_motion_ros {
+
+namespace {
+
+using poi_motion::ConfigError;
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr std::size_t kQueue = 1000;        // nothing is dropped at 8 kHz in lock-step
+constexpr double kStartPollS = 0.01;        // peer check while waiting for tick 0
+constexpr double kShutdownGraceS = 0.5;     // lets the last TrialSummary leave before shutdown
+constexpr double kWarnEveryS = 2.0;         // wall-time log throttle (the sim clock may stand still)
+constexpr int kNeighbourDies = 3;           // die_i frames published around the die under the camera
+
+const char* const kWorldFrame = "world";
+const char* const kTableFrame = "table";
+const char* const kCameraFrame = "camera";
+
+//! An optional parameter of type T; present with the wrong type is an error.
+template <class T>
+T optional_param(const ros::NodeHandle& pnh, const std::string& name, const T& fallback, const char* type) {
+  if (!pnh.hasParam(name)) return fallback;
+  T v{};
+  if (!pnh.getParam(name, v)) throw ConfigError(pnh.resolveName(name) + ": must be " + type);
+  return v;
+}
+
+geometry_msgs::TransformStamped transform_x(const ros::Time& stamp, const char* parent, const std::string& child,
+                                            double x_m) {
+  geometry_msgs::TransformStamped t;
+  t.header.stamp = stamp;
+  t.header.frame_id = parent;
+  t.child_frame_id = child;
+  t.transform.translation.x = x_m;
+  t.transform.rotation.w = 1.0;
+  return t;
+}
+
+//! Wall-time log throttle: true (and restarts) when kWarnEveryS have passed.
+//! (ROS_*_THROTTLE runs on the simulated clock, which stands still while we wait.)
+bool due(ros::WallTime* last) {
+  const ros::WallTime now = ros::WallTime::now();
+  if ((now - *last).toSec() < kWarnEveryS) return false;
+  *last = now;
+  return true;
+}
+
+std::string um(double m, int prec = 3) {
+  if (!std::isfinite(m)) return "nan";
+  char b[32];
+  std::snprintf(b, sizeof(b), "%.*f", prec, m * 1e6);
+  return b;
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------
+// Configuration
+
+void TableSimOptions::validate(const std::string& ns) const {
+  poi_motion::require_in_range(ns + "ack_timeout_s", ack_timeout_s, 1e-6, 1e6);
+  poi_motion::require_in_range(ns + "start_timeout_s", start_timeout_s, 0.0, 1e6);
+  poi_motion::require(tf_every_n_ticks >= 1 && tf_every_n_ticks <= 1000000, ns + "tf_every_n_ticks",
+                      tf_every_n_ticks, "must be an integer in [1, 1000000]");
+  poi_motion::require(clock_every_n_ticks >= 1 && clock_every_n_ticks <= 1000000, ns + "clock_every_n_ticks",
+                      clock_every_n_ticks, "must be an integer in [1, 1000000]");
+}
+
+TableSimOptions TableSimRos::read_options(const ros::NodeHandle& pnh) {
+  TableSimOptions o;
+  o.lockstep = optional_param(pnh, "lockstep", o.lockstep, "a bool");
+  o.ack_timeout_s = optional_param(pnh, "ack_timeout_s", o.ack_timeout_s, "a number of seconds");
+  o.start_timeout_s = optional_param(pnh, "start_timeout_s", o.start_timeout_s, "a number of seconds");
+  o.publish_accelerometer = optional_param(pnh, "publish_accelerometer", o.publish_accelerometer, "a bool");
+  o.shutdown_when_done = optional_param(pnh, "shutdown_when_done", o.shutdown_when_done, "a bool");
+  o.tf_every_n_ticks = optional_param(pnh, "tf_every_n_ticks", o.tf_every_n_ticks, "an integer");
+  o.clock_every_n_ticks = optional_param(pnh, "clock_every_n_ticks", o.clock_every_n_ticks, "an integer");
+  o.wait_for_summary_subscriber =
+      optional_param(pnh, "wait_for_summary_subscriber", o.wait_for_summary_subscriber, "a bool");
+  o.validate(pnh.getNamespace() + "/");
+  return o;
+}
+
+TableSimRos::TableSimRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
+  try {
+    sc_ = load_scenario_from_params(pnh_, &seed_);
+    opt_ = read_options(pnh_);
+    use_sim_time_ = false;
+    ros::param::get("/use_sim_time", use_sim_time_);
+    if (opt_.lockstep && !use_sim_time_) {
+      throw ConfigError(pnh_.resolveName("lockstep") +
+                        " = true needs /use_sim_time = true (the simulator drives /clock; set it in the launch "
+                        "file before any node starts), or ~lockstep false for the wall-clock mode");
+    }
+    machine_ = std::make_unique<poi_motion::SimulatedMachine>(sc_, seed_);
+  } catch (const std::exception& e) {
+    ROS_FATAL("table_sim: %s", e.what());
+    throw ConfigError(e.what());
+  }
+  full_ = sc_.machine == poi_motion::Machine::kFull;
+  ticks_per_die_ = sc_.ticks_per_iteration();
+  total_ticks_ = sc_.total_ticks();
+  z_true_.assign(static_cast<std::size_t>(ticks_per_die_), 0.0);
+  z_hat_.assign(static_cast<std::size_t>(ticks_per_die_), 0.0);
+  in_flight_.reserve(64);
+  tf_.reserve(2 + 2 * kNeighbourDies + 1);
+  die_frames_.reserve(sc_.offsets_m.size());
+  for (std::size_t i = 0; i < sc_.offsets_m.size(); ++i) die_frames_.push_back("die_" + std::to_string(i + 1));
+  dies_.reserve(sc_.offsets_m.size());
+
+  const ros::TransportHints hints = ros::TransportHints().tcpNoDelay();
+  if (use_sim_time_) clock_pub_ = nh_.advertise<rosgraph_msgs::Clock>("/clock", kQueue);
+  encoder_pub_ = nh_.advertise<poi_motion::EncoderSample>("encoder", kQueue);
+  if (full_) {
+    frame_info_pub_ = nh_.advertise<poi_motion::FrameInfo>("camera/frame_info", kQueue);
+    it_ = std::make_unique<image_transport::ImageTransport>(nh_);
+    image_pub_ = it_->advertise("camera/image", kQueue);
+  } else {
+    measurement_pub_ = nh_.advertise<poi_motion::DieMeasurementMsg>("vision/measurement", kQueue);
+  }
+  // Latched: a reporter that connects late still gets the final (last = true) summary.
+  summary_pub_ = nh_.advertise<poi_motion::TrialSummary>("trial_summary", kQueue, /*latch=*/true);
+  truth_pub_ = nh_.advertise<poi_motion::StateEstimate>("truth", kQueue);
+  tf_broadcaster_ = std::make_unique<tf2_ros::TransformBroadcaster>();
+  command_sub_ = nh_.subscribe("command", kQueue, &TableSimRos::on_command, this, hints);
+  ack_sub_ = nh_.subscribe("vision/ack", kQueue, &TableSimRos::on_ack, this, hints);
+  ack_timer_ = nh_.createWallTimer(ros::WallDuration(opt_.ack_timeout_s), &TableSimRos::on_ack_timeout, this,
+                                   /*oneshot=*/true, /*autostart=*/false);
+  ROS_INFO("table_sim: %s, %s machine, seed %llu, %zu dies x %d ticks (h = %g ms), %s; waiting up to %g s for the "
+           "controller%s",
+           sc_.name.c_str(), poi_motion::to_string(sc_.machine), static_cast<unsigned long long>(seed_),
+           sc_.offsets_m.size(), ticks_per_die_, sc_.h_encoder_s * 1e3,
+           opt_.lockstep ? "lock-step" : "wall clock", opt_.start_timeout_s, full_ ? " and the vision node" : "");
+  // Last: from here on callbacks may run (in a nodelet manager, on another thread).
+  start_poll_began_ = last_start_info_ = ros::WallTime::now();
+  start_timer_ = nh_.createWallTimer(ros::WallDuration(kStartPollS), &TableSimRos::on_start_poll, this);
+}
+
+TableSimRos::~TableSimRos() {
+  // Removes the callbacks (waiting for one in progress) before the state goes.
+  command_sub_.shutdown();
+  ack_sub_.shutdown();
+  ack_timer_.stop();
+  start_timer_.stop();
+  shutdown_timer_.stop();
+  wall_tick_timer_.stop();
+}
+
+bool TableSimRos::done() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return phase_ == Phase::kDone;
+}
+
+bool TableSimRos::failed() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return failed_;
+}
+
+TableSimStats TableSimRos::stats() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return stats_;
+}
+
+std::vector<TableSimDie> TableSimRos::dies() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return dies_;
+}
+
+// ---------------------------------------------------------------------------
+// Callbacks: lock, call one member.
+
+void TableSimRos::on_command(const poi_motion::ForceCommand::ConstPtr& msg) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  handle_command(*msg);
+}
+
+void TableSimRos::on_ack(const std_msgs::UInt64::ConstPtr& msg) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  handle_ack(msg->data);
+}
+
+void TableSimRos::on_ack_timeout(const ros::WallTimerEvent&) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  handle_ack_timeout();
+}
+
+void TableSimRos::on_start_poll(const ros::WallTimerEvent&) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  poll_peers();
+}
+
+void TableSimRos::on_wall_tick(const ros::SteadyTimerEvent& ev) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  wall_tick((ev.current_real - ev.current_expected).toSec());
+}
+
+void TableSimRos::on_shutdown_timer(const ros::WallTimerEvent&) { ros::requestShutdown(); }
+
+// ---------------------------------------------------------------------------
+// Start.
+
+TableSimRos::Peers TableSimRos::peers() const {
+  Peers p;
+  std::ostringstream missing;
+  const auto need = [&missing](bool ok, const char* what) {
+    if (!ok) missing << (missing.tellp() > 0 ? ", " : "") << what;
+    return ok;
+  };
+  const bool encoder = need(encoder_pub_.getNumSubscribers() > 0, "a subscriber of encoder (the controller)");
+  const bool command = need(command_sub_.getNumPublishers() > 0, "a publisher of command (the controller)");
+  const bool ack = need(ack_sub_.getNumPublishers() > 0, "a publisher of vision/ack (the controller)");
+  bool measurements = true;
+  if (full_) {
+    measurements = need(image_pub_.getNumSubscribers() > 0, "a subscriber of camera/image (the vision node)");
+    measurements = need(frame_info_pub_.getNumSubscribers() > 0,
+                        "a subscriber of camera/frame_info (the vision node)") && measurements;
+  } else {
+    measurements = need(measurement_pub_.getNumSubscribers() > 0,
+                        "a subscriber of vision/measurement (the controller)");
+  }
+  const bool reporter = !opt_.wait_for_summary_subscriber ||
+                        need(summary_pub_.getNumSubscribers() > 0, "a subscriber of trial_summary (the reporter)");
+  p.controller = encoder && command;
+  p.all = p.controller && ack && measurements && reporter;
+  p.missing = missing.str();
+  return p;
+}
+
+void TableSimRos::poll_peers() {
+  if (phase_ != Phase::kWaitingForPeers) {
+    start_timer_.stop();
+    return;
+  }
+  const Peers p = peers();
+  if (p.all) {
+    start_timer_.stop();
+    start_run();
+    return;
+  }
+  if ((ros::WallTime::now() - start_poll_began_).toSec() < opt_.start_timeout_s) {
+    if (due(&last_start_info_)) ROS_INFO("table_sim: waiting for %s", p.missing.c_str());
+    return;
+  }
+  start_timer_.stop();
+  if (p.controller) {
+    // Without the ack (or the vision node) the run still goes on, one
+    // ack_timeout_s per missing measurement.
+    ROS_WARN("table_sim: starting after %g s without %s: measurements may arrive late", opt_.start_timeout_s,
+             p.missing.c_str());
+    start_run();
+    return;
+  }
+  ROS_FATAL("table_sim: no controller after %g s (missing %s); giving up", opt_.start_timeout_s,
+            p.missing.c_str());
+  phase_ = Phase::kDone;
+  failed_ = true;
+  if (opt_.shutdown_when_done) ros::requestShutdown();
+}
+
+// ---------------------------------------------------------------------------
+// The run.
+
+void TableSimRos::start_run() {
+  ROS_INFO("table_sim: peers connected, tick 0 (%lld ticks to run)", static_cast<long long>(total_ticks_));
+  start_wall_ = ros::WallTime::now();
+  begin_tick(0);
+  if (opt_.lockstep) {
+    try_advance();
+    return;
+  }
+  phase_ = Phase::kWaitingForCommand;
+  publish_encoder(ros::Time(0.0));
+  wall_tick_timer_ = nh_.createSteadyTimer(ros::WallDuration(sc_.h_encoder_s), &TableSimRos::on_wall_tick, this);
+}
+
+ros::Time TableSimRos::tick_stamp(std::int64_t k) const {
+  return ros::Time(static_cast<double>(k) * sc_.h_encoder_s);
+}
+
+void TableSimRos::begin_tick(std::int64_t k) {
+  poi_motion::SimulatedMachine& m = *machine_;
+  k_ = k;
+  m.begin_tick(k);
+  const std::size_t kk = static_cast<std::size_t>(k % ticks_per_die_);
+  if (kk == 0) frames_this_die_ = 0;
+  z_true_[kk] = m.die_position_m(m.die(), m.time_s());
+  const ros::Time stamp = tick_stamp(k);
+  const poi_motion::Capture cap = m.capture(predicted_poi_table_m_, frame_);
+  if (cap.captured) {
+    ++frames_this_die_;
+    publish_frame(cap, stamp);
+    in_flight_.push_back({++stats_.measurements_published, cap.release_tick});
+  }
+  // Released by now: the controller must hold everything up to the latest of
+  // them (measurements travel in publish order).
+  for (auto it = in_flight_.begin(); it != in_flight_.end();) {
+    if (it->release_tick <= k) {
+      required_acks_ = std::max(required_acks_, it->seq);
+      it = in_flight_.erase(it);
+    } else {
+      ++it;
+    }
+  }
+  publish_tf(cap.captured ? &cap : nullptr, stamp);
+  publish_truth(stamp);
+  phase_ = Phase::kWaitingForAck;
+}
+
+void TableSimRos::try_advance() {
+  if (phase_ != Phase::kWaitingForAck || !opt_.lockstep) return;
+  if (stats_.measurements_acked + written_off_ < required_acks_) {
+    if (!ack_timer_armed_) {
+      ack_timer_armed_ = true;
+      ++stats_.ack_waits;
+      wait_started_ = ros::WallTime::now();
+      ack_timer_.stop();  // a one-shot timer re-arms only through stop() + start()
+      ack_timer_.start();
+    }
+    return;
+  }
+  if (ack_timer_armed_) {
+    ack_timer_armed_ = false;
+    ack_timer_.stop();
+  }
+  phase_ = Phase::kWaitingForCommand;
+  publish_encoder(tick_stamp(k_));
+}
+
+void TableSimRos::publish_encoder(const ros::Time& clock) {
+  poi_motion::SimulatedMachine& m = *machine_;
+  if (use_sim_time_ && k_ % opt_.clock_every_n_ticks == 0) {
+    auto c = boost::make_shared<rosgraph_msgs::Clock>();
+    c->clock = clock;
+    clock_pub_.publish(c);
+  }
+  auto e = boost::make_shared<poi_motion::EncoderSample>();
+  e->header.stamp = tick_stamp(k_);
+  e->header.frame_id = kWorldFrame;
+  e->tick = static_cast<std::uint64_t>(k_);
+  e->position_m = m.encoder();
+  // The accelerometer has a random stream of its own, which run_closed_loop
+  // draws only when it records a series (poi_run --json does not): off by default.
+  e->accel_poi_m_per_s2 = opt_.publish_accelerometer ? m.accelerometer() : kNaN;
+  e->die = m.die() + 1;
+  e->die_nominal_m = m.d_nom_m();
+  e->first_tick_of_die = m.first_tick_of_die();
+  encoder_pub_.publish(e);
+}
+
+void TableSimRos::note_acked(std::uint64_t count) {
+  stats_.measurements_acked = std::max(stats_.measurements_acked, count);
+}
+
+void TableSimRos::handle_ack(std::uint64_t count) {
+  note_acked(count);
+  try_advance();
+}
+
+void TableSimRos::handle_ack_timeout() {
+  // A stale expiry of an earlier wait (the timer is re-armed per wait) is ignored.
+  if (phase_ != Phase::kWaitingForAck || !ack_timer_armed_ ||
+      (ros::WallTime::now() - wait_started_).toSec() < 0.999 * opt_.ack_timeout_s) {
+    return;
+  }
+  ack_timer_armed_ = false;
+  const std::uint64_t have = stats_.measurements_acked + written_off_;
+  const std::uint64_t late = required_acks_ > have ? required_acks_ - have : 0;
+  written_off_ += late;
+  stats_.late_measurements += late;
+  if (due(&last_late_warning_)) {
+    ROS_WARN("table_sim: tick %lld: no ack for %llu measurement(s) after %g s; going on (%llu late so far; "
+             "the run is no longer the single-process one)",
+             static_cast<long long>(k_), static_cast<unsigned long long>(late), opt_.ack_timeout_s,
+             static_cast<unsigned long long>(stats_.late_measurements));
+  }
+  try_advance();
+}
+
+void TableSimRos::handle_command(const poi_motion::ForceCommand& cmd) {
+  note_acked(cmd.measurements_received);
+  if (!opt_.lockstep) {
+    last_command_ = cmd;
+    have_command_ = true;
+    return;
+  }
+  if (phase_ != Phase::kWaitingForCommand || static_cast<std::int64_t>(cmd.tick) != k_) {
+    ++stats_.stale_commands;
+    if (due(&last_stale_warning_)) {
+      ROS_WARN("table_sim: ignored a command for tick %llu (tick in flight: %lld, %s)",
+               static_cast<unsigned long long>(cmd.tick), static_cast<long long>(k_),
+               phase_ == Phase::kWaitingForCommand ? "its encoder is out" : "its encoder is not out yet");
+    }
+    try_advance();  // its measurements_received may be the ack we wait for
+    return;
+  }
+  predicted_poi_table_m_ = cmd.predicted_poi_table_m;
+  if (end_tick(cmd.force_n, cmd.z_hat_m)) {
+    finish();
+    return;
+  }
+  begin_tick(k_ + 1);
+  try_advance();
+}
+
+void TableSimRos::wall_tick(double lateness_s) {
+  if (phase_ == Phase::kDone) return;
+  stats_.max_timer_lateness_s = std::max(stats_.max_timer_lateness_s, lateness_s);
+  // The command of the tick in flight, or the latest one held.
+  double force_n = 0.0, z_hat_m = kNaN;
+  if (have_command_) {
+    force_n = last_command_.force_n;
+    z_hat_m = last_command_.z_hat_m;
+    predicted_poi_table_m_ = last_command_.predicted_poi_table_m;
+  }
+  if (!have_command_ || static_cast<std::int64_t>(last_command_.tick) != k_) ++stats_.missed_commands;
+  if (end_tick(force_n, z_hat_m)) {
+    wall_tick_timer_.stop();
+    finish();
+    return;
+  }
+  begin_tick(k_ + 1);
+  phase_ = Phase::kWaitingForCommand;
+  publish_encoder(ros::Time((ros::WallTime::now() - start_wall_).toSec()));
+}
+
+bool TableSimRos::end_tick(double force_n, double z_hat_m) {
+  poi_motion::SimulatedMachine& m = *machine_;
+  const std::size_t kk = static_cast<std::size_t>(k_ % ticks_per_die_);
+  z_hat_[kk] = z_hat_m;
+  if (!std::isfinite(force_n)) {
+    ++stats_.bad_commands;
+    if (due(&last_bad_force_warning_)) {
+      ROS_ERROR("table_sim: tick %lld: non-finite force %g N; applying 0 N (%llu so far)",
+                static_cast<long long>(k_), force_n, static_cast<unsigned long long>(stats_.bad_commands));
+    }
+    force_n = 0.0;
+  }
+  m.apply_force(force_n);
+  ++stats_.ticks_done;
+  const bool last_tick = k_ + 1 >= total_ticks_;
+  if (static_cast<int>(kk) == ticks_per_die_ - 1) {
+    // Exactly run_closed_loop: the end state after the last force, at (k + 1) h.
+    const int die = m.die();
+    const double t_end = static_cast<double>(k_ + 1) * sc_.h_encoder_s;
+    TableSimDie d;
+    d.metrics = poi_motion::compute_die_metrics(z_true_, z_hat_, m.die_position_m(die, t_end), sc_.target_m,
+                                                sc_.h_encoder_s);
+    d.metrics.die = die + 1;
+    d.metrics.offset_m = sc_.offsets_m[static_cast<std::size_t>(die)];
+    d.frames_captured = frames_this_die_;
+    dies_.push_back(d);
+    auto s = boost::make_shared<poi_motion::TrialSummary>();
+    s->header.stamp = ros::Time(t_end);
+    s->header.frame_id = kWorldFrame;
+    s->die = d.metrics.die;
+    s->offset_m = d.metrics.offset_m;
+    s->sse_m = d.metrics.sse_m;
+    s->mae_m = d.metrics.mae_m;
+    s->st_s = d.metrics.st_s;
+    s->frames = d.frames_captured;
+    s->last = last_tick;
+    summary_pub_.publish(s);
+  }
+  return last_tick;
+}
+
+void TableSimRos::finish() {
+  phase_ = Phase::kDone;
+  stats_.wall_time_s = (ros::WallTime::now() - start_wall_).toSec();
+  if (ack_timer_armed_) {
+    ack_timer_armed_ = false;
+    ack_timer_.stop();
+  }
+  log_table();
+  if (opt_.shutdown_when_done) {
+    shutdown_timer_ = nh_.createWallTimer(ros::WallDuration(kShutdownGraceS), &TableSimRos::on_shutdown_timer, this,
+                                          /*oneshot=*/true);
+  }
+}
+
+// ---------------------------------------------------------------------------
+// Output.
+
+void TableSimRos::publish_frame(const poi_motion::Capture& cap, const ros::Time& stamp) {
+  if (full_) {
+    auto info = boost::make_shared<poi_motion::FrameInfo>();
+    info->header.stamp = stamp;
+    info->header.frame_id = kCameraFrame;
+    info->capture_tick = static_cast<std::uint64_t>(cap.capture_tick);
+    info->release_tick = static_cast<std::uint64_t>(cap.release_tick);
+    info->die = cap.die + 1;
+    info->die_nominal_m = cap.d_nom_m;
+    info->roi_center_m = cap.roi_center_m;
+    frame_info_pub_.publish(info);
+    std_msgs::Header h;
+    h.stamp = stamp;
+    h.frame_id = kCameraFrame;
+    image_pub_.publish(cv_bridge::CvImage(h, sensor_msgs::image_encodings::MONO8, frame_).toImageMsg());
+    return;
+  }
+  auto d = boost::make_shared<poi_motion::DieMeasurementMsg>();
+  d->header.stamp = stamp;
+  d->header.frame_id = kCameraFrame;
+  d->release_stamp = tick_stamp(cap.release_tick);
+  d->capture_tick = static_cast<std::uint64_t>(cap.capture_tick);
+  d->release_tick = static_cast<std::uint64_t>(cap.release_tick);
+  d->die = cap.die + 1;
+  d->die_nominal_m = cap.d_nom_m;
+  d->position_m = cap.synthetic_m;
+  d->x_camera_m = cap.synthetic_m - cap.roi_center_m;  // the synthetic camera frame is the world frame
+  d->status = poi_motion::DieMeasurementMsg::STATUS_FOUND;
+  d->confidence = 1.0;
+  measurement_pub_.publish(d);
+}
+
+void TableSimRos::publish_tf(const poi_motion::Capture* cap, const ros::Time& stamp) {
+  const poi_motion::SimulatedMachine& m = *machine_;
+  tf_.clear();
+  const double x_table = m.table_position_m();
+  if (cap || k_ % opt_.tf_every_n_ticks == 0) tf_.push_back(transform_x(stamp, kWorldFrame, kTableFrame, x_table));
+  if (cap) {
+    // The camera frame's origin is the ROI centre (it moves with the ROI);
+    // the dies near the camera at their true places (slips, drift, vibration).
+    tf_.push_back(transform_x(stamp, kWorldFrame, kCameraFrame, cap->roi_center_m));
+    const int n = static_cast<int>(die_frames_.size());
+    const double t = m.time_s();
+    for (int j = std::max(0, cap->die - kNeighbourDies); j <= std::min(n - 1, cap->die + kNeighbourDies); ++j) {
+      tf_.push_back(transform_x(stamp, kTableFrame, die_frames_[static_cast<std::size_t>(j)],
+                                m.die_position_m(j, t) - x_table));
+    }
+  }
+  if (!tf_.empty()) tf_broadcaster_->sendTransform(tf_);
+}
+
+void TableSimRos::publish_truth(const ros::Time& stamp) {
+  if (truth_pub_.getNumSubscribers() == 0) return;
+  const poi_motion::SimulatedMachine& m = *machine_;
+  auto s = boost::make_shared<poi_motion::StateEstimate>();
+  s->header.stamp = stamp;
+  s->header.frame_id = kWorldFrame;
+  s->tick = static_cast<std::uint64_t>(k_);
+  s->position_m = m.table_position_m();
+  s->velocity_m_per_s = m.poi_velocity_m_per_s();
+  s->bias_m = m.true_offset_m(m.die(), m.time_s());
+  s->z_hat_m = m.die_position_m(m.die(), m.time_s());
+  s->mode = 0;
+  s->innovation_m = kNaN;
+  s->nis = kNaN;
+  truth_pub_.publish(s);
+}
+
+void TableSimRos::log_table() const {
+  std::ostringstream o;
+  const double simulated_s = static_cast<double>(stats_.ticks_done) * sc_.h_encoder_s;
+  char line[256];
+  std::snprintf(line, sizeof(line),
+                "table_sim: %s, %s machine, seed %llu, %s: %.3f s simulated in %.3f s wall (%.2f x real time)\n",
+                sc_.name.c_str(), poi_motion::to_string(sc_.machine), static_cast<unsigned long long>(seed_),
+                opt_.lockstep ? "lock-step" : "wall clock", simulated_s, stats_.wall_time_s,
+                stats_.wall_time_s > 0.0 ? simulated_s / stats_.wall_time_s : 0.0);
+  o << line << "  die  offset_um |     SSE_um |     MAE_um |    ST_ms | frames\n";
+  for (const TableSimDie& d : dies_) {
+    const poi_motion::DieMetrics& m = d.metrics;
+    char st[32];
+    if (std::isfinite(m.st_s)) {
+      std::snprintf(st, sizeof(st), "%.3f", m.st_s * 1e3);
+    } else {
+      std::snprintf(st, sizeof(st), "never");
+    }
+    std::snprintf(line, sizeof(line), "  %3d  %9.3f | %10s | %10s | %8s | %6llu\n", m.die, m.offset_m * 1e6,
+                  um(m.sse_m, 6).c_str(), um(m.mae_m, 6).c_str(), st,
+                  static_cast<unsigned long long>(d.frames_captured));
+    o << line;
+  }
+  std::snprintf(line, sizeof(line),
+                "  measurements: %llu published, %llu acked, %llu late; ack waits %llu; commands: %llu stale, "
+                "%llu missed, %llu non-finite",
+                static_cast<unsigned long long>(stats_.measurements_published),
+                static_cast<unsigned long long>(stats_.measurements_acked),
+                static_cast<unsigned long long>(stats_.late_measurements),
+                static_cast<unsigned long long>(stats_.ack_waits),
+                static_cast<unsigned long long>(stats_.stale_commands),
+                static_cast<unsigned long long>(stats_.missed_commands),
+                static_cast<unsigned long long>(stats_.bad_commands));
+  o << line;
+  if (!opt_.lockstep) {
+    std::snprintf(line, sizeof(line), "; worst tick-timer lateness %.3f ms", stats_.max_timer_lateness_s * 1e3);
+    o << line;
+  }
+  ROS_INFO("%s", o.str().c_str());
+}
+
+}  // namespace poi_motion_ros

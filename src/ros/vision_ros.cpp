@@ -1,0 +1,223 @@
+#include "poi_motion_ros/vision_ros.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+
+#include <boost/make_shared.hpp>
+#include <cv_bridge/cv_bridge.h>
+#include <diagnostic_msgs/DiagnosticArray.h>
+#include <sensor_msgs/image_encodings.h>
+
+#include "poi_motion/validation.hpp"
+#include "poi_motion_ros/params.hpp"
+
+namespace poi_motion_ros {
+
+namespace {
+
+using poi_motion::DieStatus;
+using Msg = poi_motion::DieMeasurementMsg;
+
+static_assert(static_cast<int>(DieStatus::kFound) == Msg::STATUS_FOUND, "DieStatus numbering");
+static_assert(static_cast<int>(DieStatus::kNoDie) == Msg::STATUS_NO_DIE, "DieStatus numbering");
+static_assert(static_cast<int>(DieStatus::kPartialDie) == Msg::STATUS_PARTIAL_DIE, "DieStatus numbering");
+static_assert(static_cast<int>(DieStatus::kSeveralCandidates) == Msg::STATUS_SEVERAL_CANDIDATES,
+              "DieStatus numbering");
+static_assert(static_cast<int>(DieStatus::kBadImage) == Msg::STATUS_BAD_IMAGE, "DieStatus numbering");
+
+std::string read_string(const ros::NodeHandle& pnh, const std::string& name, const std::string& fallback) {
+  if (!pnh.hasParam(name)) return fallback;
+  std::string v;
+  if (!pnh.getParam(name, v)) throw poi_motion::ConfigError(pnh.resolveName(name) + ": must be a string");
+  return v;
+}
+
+int read_int(const ros::NodeHandle& pnh, const std::string& name, int fallback, int lo, int hi) {
+  if (!pnh.hasParam(name)) return fallback;
+  int v = 0;
+  if (!pnh.getParam(name, v)) throw poi_motion::ConfigError(pnh.resolveName(name) + ": must be an integer");
+  poi_motion::require(v >= lo && v <= hi, pnh.resolveName(name), v,
+                      "must lie in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
+  return v;
+}
+
+//! q-quantile (0 <= q <= 1) of v[0, n), reordering `v`; no allocation.
+double quantile(std::vector<double>& v, double q) {
+  if (v.empty()) return std::nan("");
+  const auto i = static_cast<std::ptrdiff_t>(std::min<double>(v.size() - 1, std::ceil(q * v.size()) - 1));
+  std::nth_element(v.begin(), v.begin() + std::max<std::ptrdiff_t>(i, 0), v.end());
+  return v[static_cast<std::size_t>(std::max<std::ptrdiff_t>(i, 0))];
+}
+
+diagnostic_msgs::KeyValue kv(const std::string& key, const std::string& value) {
+  diagnostic_msgs::KeyValue k;
+  k.key = key;
+  k.value = value;
+  return k;
+}
+
+std::string fmt(double v, const char* f = "%.6g") {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, f, v);
+  return buf;
+}
+
+}  // namespace
+
+VisionRos::VisionRos(ros::NodeHandle nh, ros::NodeHandle pnh)
+    : VisionRos(nh, pnh, load_scenario_from_params(pnh)) {}
+
+VisionRos::VisionRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_motion::Scenario& sc)
+    : nh_(nh), pnh_(pnh), localizer_(sc.localizer), h_encoder_s_(sc.h_encoder_s), it_(nh) {
+  const std::string mode = read_string(pnh_, "processing_delay_mode", "sim");
+  if (mode == "sim") {
+    delay_mode_ = DelayMode::kSim;
+  } else if (mode == "wall") {
+    delay_mode_ = DelayMode::kWall;
+  } else {
+    throw poi_motion::ConfigError(pnh_.resolveName("processing_delay_mode") + " = '" + mode +
+                                  "': must be 'sim' or 'wall'");
+  }
+  diagnostics_every_frames_ = read_int(pnh_, "diagnostics_every_frames", 100, 0, 1000000);
+  latency_s_.reserve(static_cast<std::size_t>(diagnostics_every_frames_));
+  latency_scratch_s_.reserve(static_cast<std::size_t>(diagnostics_every_frames_));
+
+  measurement_pub_ = nh_.advertise<Msg>("vision/measurement", 100);
+  if (diagnostics_every_frames_ > 0) {
+    diagnostics_pub_ = nh_.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
+  }
+  // Lock-step: every message is waited for, so Nagle's algorithm would only add delay.
+  const ros::TransportHints hints = ros::TransportHints().tcpNoDelay();
+  info_sub_ = nh_.subscribe("camera/frame_info", 100, &VisionRos::on_frame_info, this, hints);
+  image_sub_ = it_.subscribe("camera/image", 100, &VisionRos::on_image, this,
+                             image_transport::TransportHints("raw", hints, pnh_));
+  ROS_INFO("vision: localiser %s, pixel %.3g um, delay mode %s", localizer_.params().subpixel ? "sub-pixel" : "pixel",
+           localizer_.params().pixel_m * 1e6, mode.c_str());
+}
+
+std::uint64_t VisionRos::frames_processed() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return processed_;
+}
+
+std::uint64_t VisionRos::frames_unmatched() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return unmatched_;
+}
+
+void VisionRos::on_frame_info(const poi_motion::FrameInfoConstPtr& info) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  const auto it = images_.find(info->header.stamp);
+  if (it != images_.end()) {
+    const auto waiting = it->second;
+    images_.erase(it);
+    process(waiting.first, *info, waiting.second);
+    return;
+  }
+  if (infos_.size() >= kMaxWaiting) {
+    ++unmatched_;
+    ROS_WARN_THROTTLE(1.0, "vision: frame info of t = %.6f s never got its image; dropped",
+                      infos_.begin()->first.toSec());
+    infos_.erase(infos_.begin());
+  }
+  infos_.emplace(info->header.stamp, *info);
+}
+
+void VisionRos::on_image(const sensor_msgs::ImageConstPtr& image) {
+  const ros::Time arrival = delay_mode_ == DelayMode::kWall ? ros::Time::now() : ros::Time();
+  std::lock_guard<std::mutex> lock(mutex_);
+  const auto it = infos_.find(image->header.stamp);
+  if (it != infos_.end()) {
+    const poi_motion::FrameInfo info = it->second;
+    infos_.erase(it);
+    process(image, info, arrival);
+    return;
+  }
+  if (images_.size() >= kMaxWaiting) {
+    ++unmatched_;
+    ROS_WARN_THROTTLE(1.0, "vision: image of t = %.6f s has no frame info (capture tick unknown); dropped",
+                      images_.begin()->first.toSec());
+    images_.erase(images_.begin());
+  }
+  images_.emplace(image->header.stamp, std::make_pair(image, arrival));
+}
+
+void VisionRos::process(const sensor_msgs::ImageConstPtr& image, const poi_motion::FrameInfo& info,
+                        const ros::Time& arrival) {
+  const auto t0 = std::chrono::steady_clock::now();
+  poi_motion::DieMeasurement m;  // kNoDie by default; kBadImage below if the image cannot be read
+  try {
+    // Shares the message's buffer when it is mono8 already (the simulator's).
+    const cv_bridge::CvImageConstPtr cv = cv_bridge::toCvShare(image, sensor_msgs::image_encodings::MONO8);
+    m = localizer_.locate(cv->image);
+  } catch (const cv_bridge::Exception& e) {
+    ROS_WARN_THROTTLE(1.0, "vision: image of t = %.6f s (encoding '%s') unreadable: %s", image->header.stamp.toSec(),
+                      image->encoding.c_str(), e.what());
+    m = poi_motion::DieMeasurement{};
+    m.status = DieStatus::kBadImage;
+  }
+  const double processing_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+
+  auto out = boost::make_shared<Msg>();
+  out->header.stamp = info.header.stamp;
+  out->header.frame_id = "camera";
+  out->capture_tick = info.capture_tick;
+  if (delay_mode_ == DelayMode::kSim) {
+    out->release_tick = info.release_tick;
+    out->release_stamp.fromSec(static_cast<double>(info.release_tick) * h_encoder_s_);
+  } else {
+    out->release_stamp = arrival + ros::Duration(processing_s);
+    const double k = std::ceil(out->release_stamp.toSec() / h_encoder_s_ - 1e-6);
+    out->release_tick = std::max<std::uint64_t>(info.capture_tick, k > 0.0 ? static_cast<std::uint64_t>(k) : 0);
+  }
+  out->die = info.die;
+  out->die_nominal_m = info.die_nominal_m;
+  out->x_camera_m = m.x_m;
+  out->position_m = info.roi_center_m + m.x_m;
+  out->status = static_cast<std::uint8_t>(m.status);
+  out->confidence = m.confidence;
+  measurement_pub_.publish(out);
+
+  ++processed_;
+  ++status_counts_[static_cast<std::size_t>(m.status) < kStatusCount ? static_cast<std::size_t>(m.status) : 0];
+  if (diagnostics_every_frames_ > 0) {
+    if (m.status == DieStatus::kFound) ++window_found_;
+    latency_s_.push_back(processing_s);
+    if (latency_s_.size() >= static_cast<std::size_t>(diagnostics_every_frames_)) publish_diagnostics();
+  }
+}
+
+void VisionRos::publish_diagnostics() {
+  latency_scratch_s_.assign(latency_s_.begin(), latency_s_.end());
+  const double p50 = quantile(latency_scratch_s_, 0.50), p99 = quantile(latency_scratch_s_, 0.99),
+               max = *std::max_element(latency_s_.begin(), latency_s_.end());
+  static const char* const kNames[kStatusCount] = {"frames found", "frames no die", "frames partial die",
+                                                   "frames several candidates", "frames bad image"};
+  diagnostic_msgs::DiagnosticStatus st;
+  st.name = "poi_motion vision";
+  st.hardware_id = "camera";
+  if (window_found_ > 0) {
+    st.level = diagnostic_msgs::DiagnosticStatus::OK;
+    st.message = "die found in " + std::to_string(window_found_) + " of the last " + std::to_string(latency_s_.size()) +
+                 " frames";
+  } else {
+    st.level = diagnostic_msgs::DiagnosticStatus::WARN;
+    st.message = "no die found in the last " + std::to_string(latency_s_.size()) + " frames";
+  }
+  st.values.push_back(kv("frames", std::to_string(processed_)));
+  for (std::size_t i = 0; i < kStatusCount; ++i) st.values.push_back(kv(kNames[i], std::to_string(status_counts_[i])));
+  st.values.push_back(kv("frames unmatched", std::to_string(unmatched_)));
+  st.values.push_back(kv("latency p50 [ms]", fmt(p50 * 1e3)));
+  st.values.push_back(kv("latency p99 [ms]", fmt(p99 * 1e3)));
+  st.values.push_back(kv("latency max [ms]", fmt(max * 1e3)));
+  diagnostic_msgs::DiagnosticArray arr;
+  arr.header.stamp = ros::Time::now();
+  arr.status.push_back(st);
+  diagnostics_pub_.publish(arr);
+  latency_s_.clear();
+  window_found_ = 0;
+}
+
+}  // namespace poi_motion_ros

@@ -1,0 +1,38 @@
+#!/usr/bin/python3
+"""rostest checker: waits for the per-die summaries of the ROS run and compares
+them with the single-process runner (poi_run) for the same scenario and seed."""
+import json
+import subprocess
+import sys
+import time
+import unittest
+
+import rospy
+import rostest
+from poi_motion.msg import TrialSummary
+
+
+class Pipeline(unittest.TestCase):
+    def test_one_die_equals_single_process_run(self):
+        rows = []
+        rospy.Subscriber("/trial_summary", TrialSummary, rows.append, queue_size=100)
+        timeout = rospy.get_param("~timeout_s", 200.0)
+        t0 = time.time()
+        while not (rows and rows[-1].last) and time.time() - t0 < timeout and not rospy.is_shutdown():
+            time.sleep(0.05)
+        self.assertTrue(rows and rows[-1].last, "no final trial summary within %.0f s" % timeout)
+        ref = json.loads(subprocess.run(
+            [rospy.get_param("~poi_run"), rospy.get_param("~scenario_file"), "--machine", "full", "--seed", "1",
+             "--json"], check=True, capture_output=True, text=True).stdout)["variants"][0]["single"]
+        self.assertEqual(len(rows), len(ref))
+        for m, r in zip(rows, ref):
+            print("die %d: ROS SSE %.6f um MAE %.6f um; poi_run SSE %.6f um MAE %.6f um" % (
+                m.die, m.sse_m * 1e6, m.mae_m * 1e6, r["sse_um"], r["mae_um"]))
+            self.assertLess(m.sse_m, 1e-6)
+            self.assertAlmostEqual(m.sse_m, r["sse_um"] * 1e-6, delta=1e-9)
+            self.assertAlmostEqual(m.mae_m, r["mae_um"] * 1e-6, delta=1e-9)
+
+
+if __name__ == "__main__":
+    rospy.init_node("pipeline_checker")
+    rostest.rosrun("poi_motion", "pipeline_checker", Pipeline, sys.argv)
