@@ -18,6 +18,12 @@ run="$POI_REPO/install/poi_motion/lib/poi_motion/poi_run"
 # The same scenario on the synthetic and on the full simulated machine.
 "$run" "$scenario" --machine both --seeds 200 --csv "$out/series_full.csv" "$@" | tee "$out/machines.txt"
 "$run" "$scenario" --machine both --seeds 200 --json "$@" > "$out/machines.json"
+# The same scenario through ROS: nodelets in one manager, lock-step simulated
+# time; gives the full machine's single run above, number for number.
+mkdir -p "$out/ros"
+roslaunch -p 11311 poi_motion experiment.launch scenario:="$scenario" report:="$out/ros" 2>&1 \
+  | grep -v '^\s*$' | tail -n 12
 echo
 echo "report: $out/table.txt (estimators, per-die tables), $out/machines.txt (synthetic vs full machine),"
+echo "        $out/ros/table.txt, $out/ros/trial_summary.csv (the ROS run),"
 echo "        $out/metrics.json, $out/machines.json, $out/series.csv, $out/series_full.csv (time series, SI units)"

@@ -2,6 +2,7 @@
 """rostest checker: waits for the per-die summaries of the ROS run and compares
 them with the single-process runner (poi_run) for the same scenario and seed."""
 import json
+import os
 import subprocess
 import sys
 import time
@@ -9,11 +10,26 @@ import unittest
 
 import rospy
 import rostest
-from poi_motion.msg import TrialSummary
+
+
+def import_messages():
+    """The generated Python messages live in the devel space beside poi_run;
+    catkin's test environment does not always put them on the path."""
+    try:
+        from poi_motion.msg import TrialSummary  # noqa: F401
+    except ImportError:
+        devel = os.path.dirname(os.path.dirname(os.path.dirname(rospy.get_param("~poi_run"))))
+        sys.path.insert(0, os.path.join(devel, "lib", "python3", "dist-packages"))
+        import importlib
+        import poi_motion  # noqa: F401
+        importlib.reload(poi_motion)
+    from poi_motion.msg import TrialSummary
+    return TrialSummary
 
 
 class Pipeline(unittest.TestCase):
     def test_one_die_equals_single_process_run(self):
+        TrialSummary = import_messages()
         rows = []
         rospy.Subscriber("/trial_summary", TrialSummary, rows.append, queue_size=100)
         timeout = rospy.get_param("~timeout_s", 200.0)
