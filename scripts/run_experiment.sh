@@ -21,8 +21,10 @@ run="$POI_REPO/install/poi_motion/lib/poi_motion/poi_run"
 # The same scenario through ROS: nodelets in one manager, lock-step simulated
 # time; gives the full machine's single run above, number for number.
 mkdir -p "$out/ros"
-roslaunch -p 11311 poi_motion experiment.launch scenario:="$scenario" report:="$out/ros" 2>&1 \
-  | grep -v '^\s*$' | tail -n 12
+roslaunch -p 11311 poi_motion experiment.launch scenario:="$scenario" report:="$out/ros" > "$out/ros/launch.log" 2>&1
+echo
+echo "ROS run (roslaunch poi_motion experiment.launch, nodelets, lock-step; log in $out/ros/launch.log):"
+cat "$out/ros/table.txt"
 echo
 echo "report: $out/table.txt (estimators, per-die tables), $out/machines.txt (synthetic vs full machine),"
 echo "        $out/ros/table.txt, $out/ros/trial_summary.csv (the ROS run),"
