@@ -152,6 +152,8 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
   find_package(rostest REQUIRED)
   add_rostest(test/pipeline.test ARGS poi_run:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}/poi_run
               DEPENDENCIES poi_run table_sim_node vision_node controller_node poi_motion_ros)
+  add_rostest(test/bad_param.test ARGS bin_dir:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}
+              DEPENDENCIES table_sim_node vision_node controller_node)
 
   add_test(NAME test_full_machine_targets
     COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_full_machine_targets.py
