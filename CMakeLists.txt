@@ -14,7 +14,7 @@ set(POI_ROS_COMPONENTS roscpp std_msgs sensor_msgs diagnostic_msgs rosgraph_msgs
     image_transport)
 find_package(catkin REQUIRED COMPONENTS message_generation ${POI_ROS_COMPONENTS})
 add_message_files(FILES
-  EncoderSample.msg FrameInfo.msg DieMeasurement.msg ForceCommand.msg StateEstimate.msg TrialSummary.msg)
+  EncoderSample.msg FrameInfo.msg VisionMeasurement.msg ForceCommand.msg StateEstimate.msg TrialSummary.msg)
 generate_messages(DEPENDENCIES std_msgs sensor_msgs)
 catkin_package(
   INCLUDE_DIRS include

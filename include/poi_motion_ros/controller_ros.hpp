@@ -2,8 +2,8 @@
 // filter), PID and ILC feedforward at h_encoder (poi_motion::PoiController).
 //
 // Subscribes  encoder (poi_motion/EncoderSample), one per tick k;
-//             vision/measurement (poi_motion/DieMeasurement).
-// Publishes   vision/ack (std_msgs/UInt64): the number of DieMeasurement messages
+//             vision/measurement (poi_motion/VisionMeasurement).
+// Publishes   vision/ack (std_msgs/UInt64): the number of VisionMeasurement messages
 //             received so far, at once on every one (after it is stored);
 //             command (poi_motion/ForceCommand; the simulator applies it) and state_estimate
 //             (poi_motion/StateEstimate), one each per encoder sample;
@@ -39,16 +39,7 @@
 
 #include <ros/ros.h>
 
-// The message package and the core share the namespace poi_motion, and both
-// name a type DieMeasurement (the generated message typedef, the localiser's
-// result struct).  The message is included with its typedef renamed:
-// poi_motion::DieMeasurementMsg (DieMeasurementPtr / ConstPtr keep their names).
-// Every file that includes the core must include the message this way.
-#ifndef POI_MOTION_MESSAGE_DIEMEASUREMENT_H
-#define DieMeasurement DieMeasurementMsg
-#include <poi_motion/DieMeasurement.h>
-#undef DieMeasurement
-#endif
+#include <poi_motion/VisionMeasurement.h>
 
 #include <poi_motion/EncoderSample.h>
 
@@ -65,7 +56,7 @@ class ControllerRos {
 
   //! The core controller (read it only while no callback runs).
   const poi_motion::PoiController& controller() const { return ctl_; }
-  //! DieMeasurement messages received so far.
+  //! VisionMeasurement messages received so far.
   std::uint64_t measurements_received() const;
   //! Encoder samples processed so far.
   std::uint64_t ticks() const;
@@ -86,9 +77,9 @@ class ControllerRos {
   ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_motion::Scenario& sc);
 
   void on_encoder(const poi_motion::EncoderSampleConstPtr& msg);
-  void on_measurement(const poi_motion::DieMeasurementConstPtr& msg);
+  void on_measurement(const poi_motion::VisionMeasurementConstPtr& msg);
   //! Stores a FOUND, finite measurement; returns the received count to acknowledge.
-  std::uint64_t handle_measurement(const poi_motion::DieMeasurementMsg& m);
+  std::uint64_t handle_measurement(const poi_motion::VisionMeasurement& m);
   //! One encoder sample: gap filling, begin_die, step, outputs.
   void handle_encoder(const poi_motion::EncoderSample& e, Clock::time_point arrival);
   //! Fuses the released measurements and runs the core tick k; returns the force [N].
@@ -113,7 +104,7 @@ class ControllerRos {
 
   mutable std::mutex mutex_;           //!< guards everything below
   std::vector<Pending> pending_;       //!< by capture tick, oldest first; capacity kPendingCapacity
-  std::uint64_t received_ = 0;         //!< DieMeasurement messages received
+  std::uint64_t received_ = 0;         //!< VisionMeasurement messages received
   std::uint64_t next_tick_ = 0;        //!< tick the next encoder sample should carry
   std::int32_t die_ = 0;               //!< 1-based die of the last begin_die (0: none yet)
   std::uint64_t encoder_gaps_ = 0;     //!< ticks run without their encoder sample

@@ -9,7 +9,7 @@
 //               encoder              poi_motion/EncoderSample one per tick
 //               camera/frame_info    poi_motion/FrameInfo    full machine: right before each frame
 //               camera/image         sensor_msgs/Image       full machine: mono8 ROI, frame_id "camera"
-//               vision/measurement   poi_motion/DieMeasurement synthetic machine (the vision node's topic)
+//               vision/measurement   poi_motion/VisionMeasurement synthetic machine (the vision node's topic)
 //               trial_summary        poi_motion/TrialSummary at the end of each die (latched)
 //               truth                poi_motion/StateEstimate true state per tick (only when subscribed)
 //               /tf                  world->table every ~tf_every_n_ticks (1); world->camera, table->die_i every frame
@@ -20,7 +20,7 @@
 //   1. begin_tick(k); z_true(k) = die position; capture(predicted, frame) with
 //      `predicted` = ForceCommand(k-1).predicted_poi_table_m (0 at k = 0, the
 //      filter's initial state); a frame is published (FrameInfo + Image, or
-//      the synthetic DieMeasurement) and numbered n = 1, 2, ... in publish order.
+//      the synthetic VisionMeasurement) and numbered n = 1, 2, ... in publish order.
 //   2. The encoder of tick k is held until the controller has received every
 //      measurement numbered up to the highest n whose release_tick <= k:
 //      acked = max(vision/ack, ForceCommand.measurements_received) >= that n.

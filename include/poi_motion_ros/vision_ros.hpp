@@ -4,7 +4,7 @@
 //             (sensor_msgs/Image mono8, image_transport), paired by header stamp
 //             (the capture time); the simulator publishes the FrameInfo first,
 //             but either may arrive first: the other waits in a small buffer.
-// Publishes   vision/measurement (poi_motion/DieMeasurement), one per frame,
+// Publishes   vision/measurement (poi_motion/VisionMeasurement), one per frame,
 //             whatever the localiser's status: the controller acknowledges every
 //             message (vision/ack), and the lock-step simulator waits for those.
 //             /diagnostics (diagnostic_msgs/DiagnosticArray) every
@@ -33,16 +33,7 @@
 #include <ros/ros.h>
 #include <sensor_msgs/Image.h>
 
-// The message package and the core share the namespace poi_motion, and both
-// name a type DieMeasurement (the generated message typedef, the localiser's
-// result struct).  The message is included with its typedef renamed:
-// poi_motion::DieMeasurementMsg (DieMeasurementPtr / ConstPtr keep their names).
-// Every file that includes the core must include the message this way.
-#ifndef POI_MOTION_MESSAGE_DIEMEASUREMENT_H
-#define DieMeasurement DieMeasurementMsg
-#include <poi_motion/DieMeasurement.h>
-#undef DieMeasurement
-#endif
+#include <poi_motion/VisionMeasurement.h>
 
 #include <poi_motion/FrameInfo.h>
 

@@ -98,7 +98,7 @@ std::uint64_t ControllerRos::ticks() const {
   return next_tick_;
 }
 
-void ControllerRos::on_measurement(const poi_motion::DieMeasurementConstPtr& msg) {
+void ControllerRos::on_measurement(const poi_motion::VisionMeasurementConstPtr& msg) {
   std::lock_guard<std::mutex> lock(mutex_);
   auto ack = boost::make_shared<std_msgs::UInt64>();
   ack->data = handle_measurement(*msg);
@@ -116,9 +116,9 @@ void ControllerRos::on_encoder(const poi_motion::EncoderSampleConstPtr& msg) {
   }
 }
 
-std::uint64_t ControllerRos::handle_measurement(const poi_motion::DieMeasurementMsg& m) {
+std::uint64_t ControllerRos::handle_measurement(const poi_motion::VisionMeasurement& m) {
   ++received_;
-  if (m.status != poi_motion::DieMeasurementMsg::STATUS_FOUND || !std::isfinite(m.position_m) ||
+  if (m.status != poi_motion::VisionMeasurement::STATUS_FOUND || !std::isfinite(m.position_m) ||
       !std::isfinite(m.die_nominal_m)) {
     return received_;
   }

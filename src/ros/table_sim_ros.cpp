@@ -19,15 +19,7 @@
 #include "poi_motion/validation.hpp"
 #include "poi_motion_ros/params.hpp"
 
-// The message poi_motion/DieMeasurement is generated as poi_motion::DieMeasurement,
-// the name the core already gives the localiser's result
-// (poi_motion/vision/die_localizer.hpp, included through the scenario).  As in
-// controller_ros.hpp and vision_ros.hpp, the message's typedef is renamed
-// poi_motion::DieMeasurementMsg (same template, same wire type and MD5, so the
-// nodelets still share messages without copies).
-#define DieMeasurement DieMeasurementMsg
-#include "poi_motion/DieMeasurement.h"
-#undef DieMeasurement
+#include "poi_motion/VisionMeasurement.h"
 
 namespace poi_motion_ros {
 
@@ -146,7 +138,7 @@ TableSimRos::TableSimRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh
     it_ = std::make_unique<image_transport::ImageTransport>(nh_);
     image_pub_ = it_->advertise("camera/image", kQueue);
   } else {
-    measurement_pub_ = nh_.advertise<poi_motion::DieMeasurementMsg>("vision/measurement", kQueue);
+    measurement_pub_ = nh_.advertise<poi_motion::VisionMeasurement>("vision/measurement", kQueue);
   }
   // Latched: a reporter that connects late still gets the final (last = true) summary.
   summary_pub_ = nh_.advertise<poi_motion::TrialSummary>("trial_summary", kQueue, /*latch=*/true);
@@ -528,7 +520,7 @@ void TableSimRos::publish_frame(const poi_motion::Capture& cap, const ros::Time&
     image_pub_.publish(cv_bridge::CvImage(h, sensor_msgs::image_encodings::MONO8, frame_).toImageMsg());
     return;
   }
-  auto d = boost::make_shared<poi_motion::DieMeasurementMsg>();
+  auto d = boost::make_shared<poi_motion::VisionMeasurement>();
   d->header.stamp = stamp;
   d->header.frame_id = kCameraFrame;
   d->release_stamp = tick_stamp(cap.release_tick);
@@ -538,7 +530,7 @@ void TableSimRos::publish_frame(const poi_motion::Capture& cap, const ros::Time&
   d->die_nominal_m = cap.d_nom_m;
   d->position_m = cap.synthetic_m;
   d->x_camera_m = cap.synthetic_m - cap.roi_center_m;  // the synthetic camera frame is the world frame
-  d->status = poi_motion::DieMeasurementMsg::STATUS_FOUND;
+  d->status = poi_motion::VisionMeasurement::STATUS_FOUND;
   d->confidence = 1.0;
   measurement_pub_.publish(d);
 }

@@ -18,7 +18,7 @@ namespace poi_motion_ros {
 namespace {
 
 using poi_motion::DieStatus;
-using Msg = poi_motion::DieMeasurementMsg;
+using Msg = poi_motion::VisionMeasurement;
 
 static_assert(static_cast<int>(DieStatus::kFound) == Msg::STATUS_FOUND, "DieStatus numbering");
 static_assert(static_cast<int>(DieStatus::kNoDie) == Msg::STATUS_NO_DIE, "DieStatus numbering");

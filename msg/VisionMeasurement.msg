@@ -1,4 +1,5 @@
-# A die position from the vision pipeline (or the synthetic camera).
+# A die position from the vision pipeline (the core calls the localiser's
+# result DieMeasurement; the message has its own name so both can be included) (or the synthetic camera).
 Header header            # stamp: capture time; frame_id: the camera frame
 time release_stamp       # when the controller may use it (capture + tau_vision)
 uint64 capture_tick
