@@ -179,3 +179,9 @@ if(POI_MOTION_BUILD_BENCHMARKS)
   set_target_properties(bench_vision PROPERTIES INSTALL_RPATH "$ORIGIN/..")
   install(TARGETS bench_vision RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 endif()
+
+# ---------------------------------------------------------------------------
+# Learning the point-of-interest feedforward (seed 001): each file adds its
+# core sources with target_sources and its tests / benchmarks.
+include(cmake/learning.cmake)
+include(cmake/identification.cmake)
