@@ -421,6 +421,18 @@ TEST(ScenarioErrors, SlipOnMissingDie) {
   expect_contains(config_error("disturbances: {slips: [{die: 0}]}"), "disturbances.slips[0].die");
 }
 
+TEST(ScenarioErrors, TouchingNeighbourDiesAreRefused) {
+  // Die 2 sits at -220 um + 20 um: 0 um from die 1's edge (200 um dies).
+  const std::string msg = config_error("dies: {offsets_um: [20, 15, 0, 20]}");
+  expect_contains(msg, "dies.offsets_um[3] = 20");
+  expect_contains(msg, "dies 3 and 4");
+  expect_contains(msg, "gap of 0 um");
+  // A 5 um step either way leaves 15 or 25 um: fine.
+  EXPECT_NO_THROW(parse_scenario("dies: {offsets_um: [0, 5, 10, 5, 0]}"));
+  // A wider pitch makes room.
+  EXPECT_NO_THROW(parse_scenario("dies: {offsets_um: [0, 20], pitch_um: 230}"));
+}
+
 TEST(ScenarioErrors, SeedTableWrongLength) {
   const std::string msg = config_error("seed_table1: {sse_um: [1, 2], mae_um: [1, 2], st_ms: [1, 2]}");
   expect_contains(msg, "seed_table1");
