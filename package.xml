@@ -24,9 +24,10 @@
   <depend>tf2_ros</depend>
   <depend>cv_bridge</depend>
   <depend>image_transport</depend>
+  <depend>rosbag</depend>
+  <depend>topic_tools</depend>
   <exec_depend>rospy</exec_depend>
   <exec_depend>roslaunch</exec_depend>
-  <exec_depend>rosbag</exec_depend>
   <test_depend>rostest</test_depend>
   <depend>eigen</depend>
   <depend>yaml-cpp</depend>

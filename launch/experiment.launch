@@ -10,13 +10,19 @@
   <arg name="bias" default=""/>                 <!-- augmented | threshold | threshold_literal | none -->
   <arg name="nodelets" default="true"/>
   <arg name="sim_time" default="true"/>         <!-- false: wall-clock real-time mode -->
-  <arg name="record" default="false"/>
-  <arg name="bag" default="/tmp/poi_motion.bag"/>
+  <arg name="record" default="false"/>          <!-- record a bag (no message lost: the simulator waits for it) -->
   <arg name="report" default=""/>               <!-- a results folder: per-die table and CSV -->
   <arg name="shutdown_when_done" default="true"/>
+  <arg name="max_real_time_factor" default="0"/>  <!-- lock-step paced to at most this x real time; 0: unpaced -->
+  <arg name="vision_respawn" default="false"/>    <!-- nodes only: restart a vision node that died -->
   <arg name="wait_for_summary" default="$(eval report != '')"/>  <!-- hold tick 0 until a summary listener is up -->
+  <arg name="bag" default="$(eval (report + '/run.bag') if report != '' else '/tmp/poi_motion.bag')"/>  <!-- default: the report folder's run.bag -->
 
   <param name="/use_sim_time" value="$(arg sim_time)"/>
+
+  <!-- What a replay needs: sensors, commands, estimates, ground truth, tf. -->
+  <arg name="record_always" value="encoder command state_estimate truth vision/measurement vision/ack trial_summary tf"/>
+  <arg name="record_topics" value="$(eval record_always + ' diagnostics' + (' clock' if sim_time else '') + (' camera/frame_info camera/image' if machine == 'full' else ''))"/>
 
   <group if="$(arg nodelets)">
     <node pkg="nodelet" type="nodelet" name="poi_manager" args="manager" output="screen" required="true">
@@ -31,6 +37,14 @@
       <param name="lockstep" value="$(arg sim_time)"/>
       <param name="shutdown_when_done" value="$(arg shutdown_when_done)"/>
       <param name="wait_for_summary_subscriber" value="$(arg wait_for_summary)"/>
+      <param name="wait_for_recorder" value="$(arg record)"/>
+      <param name="max_real_time_factor" value="$(arg max_real_time_factor)"/>
+    </node>
+    <node if="$(arg record)" pkg="nodelet" type="nodelet" name="recorder"
+          args="load poi_motion/BagRecorderNodelet poi_manager --no-bond" output="screen" required="true">
+      <param name="bag" value="$(arg bag)"/>
+      <param name="topics" value="$(arg record_topics)"/>
+      <param name="wait_for" value="$(arg record_always)"/>
     </node>
     <node pkg="nodelet" type="nodelet" name="vision" args="load poi_motion/VisionNodelet poi_manager --no-bond"
           output="screen" if="$(eval machine == 'full')">
@@ -58,8 +72,16 @@
       <param name="lockstep" value="$(arg sim_time)"/>
       <param name="shutdown_when_done" value="$(arg shutdown_when_done)"/>
       <param name="wait_for_summary_subscriber" value="$(arg wait_for_summary)"/>
+      <param name="wait_for_recorder" value="$(arg record)"/>
+      <param name="max_real_time_factor" value="$(arg max_real_time_factor)"/>
     </node>
-    <node pkg="poi_motion" type="vision_node" name="vision" output="screen" if="$(eval machine == 'full')">
+    <node if="$(arg record)" pkg="poi_motion" type="bag_recorder_node" name="recorder" output="screen" required="true">
+      <param name="bag" value="$(arg bag)"/>
+      <param name="topics" value="$(arg record_topics)"/>
+      <param name="wait_for" value="$(arg record_always)"/>
+    </node>
+    <node pkg="poi_motion" type="vision_node" name="vision" output="screen" if="$(eval machine == 'full')"
+          respawn="$(arg vision_respawn)">
       <param name="scenario_file" value="$(arg scenario)"/>
       <param name="machine" value="$(arg machine)"/>
       <param name="h_vision_ms" value="$(arg h_vision_ms)"/>
@@ -78,7 +100,4 @@
     <param name="folder" value="$(arg report)"/>
   </node>
 
-  <node if="$(arg record)" pkg="rosbag" type="record" name="record" output="screen"
-        args="-O $(arg bag) --tcpnodelay /clock /encoder /command /estimate /vision/measurement /vision/ack
-              /camera/frame_info /camera/image /trial_summary /diagnostics /tf"/>
 </launch>

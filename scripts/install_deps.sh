@@ -16,6 +16,7 @@ PACKAGES=(
   libgtest-dev libbenchmark-dev
   python3-numpy python3-scipy python3-yaml
   ros-base-dev libroscpp-dev python3-rospy python3-rostest librostest-dev librosbag-dev python3-rosbag
+  librosbag-storage-dev libtopic-tools-dev python3-diagnostic-msgs python3-rosnode python3-std-msgs
   libnodeletlib-dev libnodelet-dev libtf2-ros-dev libcv-bridge-dev libimage-transport-dev
   ros-message-generation ros-message-runtime libstd-msgs-dev libsensor-msgs-dev libdiagnostic-msgs-dev
   libgeometry-msgs-dev libros-rosgraph-msgs-dev python3-roslaunch

@@ -47,6 +47,30 @@ class Pipeline(unittest.TestCase):
             self.assertLess(m.sse_m, 1e-6)
             self.assertAlmostEqual(m.sse_m, r["sse_um"] * 1e-6, delta=1e-9)
             self.assertAlmostEqual(m.mae_m, r["mae_um"] * 1e-6, delta=1e-9)
+        self.check_bag(rows)
+
+    def check_bag(self, rows):
+        """No message lost at 8 kHz: the bag has one message per tick on every
+        per-tick topic and one per frame on the camera topics."""
+        import rosbag
+        from std_msgs.msg import UInt64
+        msg = rospy.wait_for_message("/recorder/closed", UInt64, timeout=60)
+        path = rospy.get_param("~bag")
+        with rosbag.Bag(path) as bag:
+            info = bag.get_type_and_topic_info().topics
+            counts = {t: info[t].message_count for t in info}
+            ticks = [m.tick for _, m, _ in bag.read_messages(topics=["/encoder"])]
+        print("bag %s: %d messages: %s" % (path, msg.data, ", ".join(
+            "%s %d" % (t, n) for t, n in sorted(counts.items()))))
+        self.assertEqual(sum(counts.values()), msg.data)
+        n_ticks = 400 * len(rows)  # 50 ms per die at 8 kHz
+        frames = sum(m.frames for m in rows)
+        self.assertEqual(ticks, list(range(n_ticks)))
+        for topic in ("/encoder", "/command", "/state_estimate", "/truth", "/clock", "/tf"):
+            self.assertEqual(counts.get(topic), n_ticks, topic)
+        for topic in ("/camera/frame_info", "/camera/image", "/vision/measurement", "/vision/ack"):
+            self.assertEqual(counts.get(topic), frames, topic)
+        self.assertEqual(counts.get("/trial_summary"), len(rows))
 
 
 if __name__ == "__main__":

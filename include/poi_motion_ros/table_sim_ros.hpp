@@ -15,6 +15,11 @@
 //               /tf                  world->table every ~tf_every_n_ticks (1); world->camera, table->die_i every frame
 //   subscribes  command              poi_motion/ForceCommand the controller's answer to encoder k
 //               vision/ack           std_msgs/UInt64         the controller's count of measurements received
+//               recorder/ready       std_msgs/Bool           ~wait_for_recorder: the bag recorder listens
+//               recorder/closed      std_msgs/UInt64         ~wait_for_recorder: the bag is closed
+//               vision/measurement   (full machine) only to see whether a vision node is up: while
+//                                    none is, frames are not published nor waited for (the controller
+//                                    runs on the encoder); a restarted vision node is picked up again
 //
 // Lock-step protocol, per tick k (the order of run_closed_loop):
 //   1. begin_tick(k); z_true(k) = die position; capture(predicted, frame) with
@@ -59,10 +64,12 @@
 #include <geometry_msgs/TransformStamped.h>
 #include <image_transport/image_transport.h>
 #include <opencv2/core.hpp>
+#include <std_msgs/Bool.h>
 #include <std_msgs/UInt64.h>
 #include <tf2_ros/transform_broadcaster.h>
 
 #include "poi_motion/ForceCommand.h"
+#include "poi_motion/VisionMeasurement.h"
 #include "poi_motion/experiment/metrics.hpp"
 #include "poi_motion/experiment/scenario.hpp"
 #include "poi_motion/experiment/simulated_machine.hpp"
@@ -82,6 +89,11 @@ struct TableSimOptions {
                                        //!< use_sim_time receives each /clock; message stamps unaffected)
   bool wait_for_summary_subscriber = false;  //!< ~wait_for_summary_subscriber: tick 0 also waits for a
                                              //!< subscriber of trial_summary (a reporter or a test)
+  bool wait_for_recorder = false;      //!< ~wait_for_recorder: tick 0 waits for recorder/ready, and the
+                                       //!< shutdown after the last die for recorder/closed
+  double max_real_time_factor = 0.0;   //!< ~max_real_time_factor: lock-step paced to at most this
+                                       //!< multiple of real time (0 = as fast as it goes)
+  double recorder_close_timeout_s = 60.0;  //!< ~recorder_close_timeout_s: longest wait for recorder/closed [s]
   //! Throws poi_motion::ConfigError naming the parameter (`ns`: the private namespace, e.g. "/table_sim/").
   void validate(const std::string& ns = "~") const;
 };
@@ -92,6 +104,7 @@ struct TableSimStats {
   std::uint64_t measurements_published = 0;  //!< frames (full) or synthetic measurements sent
   std::uint64_t measurements_acked = 0;      //!< the controller's count (vision/ack, ForceCommand)
   std::uint64_t late_measurements = 0;       //!< written off after ack_timeout_s (lock-step)
+  std::uint64_t frames_without_vision = 0;   //!< full machine: frames not published: no vision node was up
   std::uint64_t ack_waits = 0;               //!< ticks whose encoder had to wait for an ack
   std::uint64_t stale_commands = 0;          //!< commands for another tick than the one in flight
   std::uint64_t missed_commands = 0;         //!< wall-clock mode: ticks without a fresh command
@@ -149,11 +162,15 @@ class TableSimRos {
   void on_start_poll(const ros::WallTimerEvent& ev);
   void on_wall_tick(const ros::SteadyTimerEvent& ev);
   void on_shutdown_timer(const ros::WallTimerEvent& ev);
+  void on_recorder_ready(const std_msgs::Bool::ConstPtr& msg);
+  void on_vision_measurement(const poi_motion::VisionMeasurement::ConstPtr& msg);
+  void on_pace_timer(const ros::WallTimerEvent& ev);
+  void on_recorder_closed(const std_msgs::UInt64::ConstPtr& msg);
 
   struct Peers {
     bool controller = false;  //!< encoder subscribed, command published
     bool all = false;         //!< and vision/ack, the measurement path (vision node or controller)
-                              //!< and, if asked for, a trial_summary subscriber
+                              //!< and, if asked for, a trial_summary subscriber and the recorder
     std::string missing;      //!< who is not connected, for the log
   };
 
@@ -204,7 +221,11 @@ class TableSimRos {
   std::uint64_t written_off_ = 0;        //!< measurements given up on (late)
   bool ack_timer_armed_ = false;
   bool failed_ = false;
-  ros::WallTime wait_started_, start_wall_, start_poll_began_;
+  bool recorder_ready_ = false;
+  bool vision_was_up_ = true;
+  bool pace_armed_ = false;
+  bool recorder_closed_ = false;
+  ros::WallTime wait_started_, start_wall_, start_poll_began_, finish_wall_;
   //! Wall-time log throttles.
   ros::WallTime last_late_warning_, last_stale_warning_, last_bad_force_warning_, last_start_info_;
   bool have_command_ = false;
@@ -218,8 +239,9 @@ class TableSimRos {
   std::unique_ptr<image_transport::ImageTransport> it_;
   image_transport::Publisher image_pub_;
   std::unique_ptr<tf2_ros::TransformBroadcaster> tf_broadcaster_;
-  ros::Subscriber command_sub_, ack_sub_;
-  ros::WallTimer ack_timer_, start_timer_, shutdown_timer_;
+  ros::Subscriber command_sub_, ack_sub_, recorder_ready_sub_, recorder_closed_sub_,
+      vision_watch_sub_;
+  ros::WallTimer ack_timer_, start_timer_, shutdown_timer_, pace_timer_;
   ros::SteadyTimer wall_tick_timer_;
 };
 

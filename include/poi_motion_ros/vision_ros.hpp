@@ -5,6 +5,8 @@
 //             (the capture time); the simulator publishes the FrameInfo first,
 //             but either may arrive first: the other waits in a small buffer.
 // Publishes   vision/measurement (poi_motion/VisionMeasurement), one per frame,
+//             advertised only once camera/frame_info and camera/image are connected
+//             (the simulator reads that publisher as "a vision node is up");
 //             whatever the localiser's status: the controller acknowledges every
 //             message (vision/ack), and the lock-step simulator waits for those.
 //             /diagnostics (diagnostic_msgs/DiagnosticArray) every
@@ -48,6 +50,10 @@ class VisionRos {
   //! localiser, advertises and subscribes.  Throws (ConfigError,
   //! std::runtime_error) with a message naming the parameter on bad input.
   VisionRos(ros::NodeHandle nh, ros::NodeHandle pnh);
+  //! Stops the callbacks (waiting for one in progress) before the state goes.
+  ~VisionRos();
+  VisionRos(const VisionRos&) = delete;
+  VisionRos& operator=(const VisionRos&) = delete;
 
   //! Frames localised and published so far.
   std::uint64_t frames_processed() const;
@@ -61,9 +67,11 @@ class VisionRos {
 
   static constexpr std::size_t kMaxWaiting = 64;  //!< frames or infos waiting for their partner
   static constexpr std::size_t kStatusCount = 5;  //!< values of poi_motion::DieStatus
+  static constexpr double kAdvertisePollS = 0.005; //!< how often to check the camera connections [s]
 
   VisionRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_motion::Scenario& sc);
 
+  void on_advertise_poll(const ros::WallTimerEvent& ev);
   void on_frame_info(const poi_motion::FrameInfoConstPtr& info);
   void on_image(const sensor_msgs::ImageConstPtr& image);
   //! Localises one frame and publishes its measurement; `arrival` is when the image arrived.
@@ -81,7 +89,8 @@ class VisionRos {
   image_transport::ImageTransport it_;
   image_transport::Subscriber image_sub_;   //!< camera/image
   ros::Subscriber info_sub_;                //!< camera/frame_info
-  ros::Publisher measurement_pub_;          //!< vision/measurement
+  ros::Publisher measurement_pub_;          //!< vision/measurement (advertised once the camera is connected)
+  ros::WallTimer advertise_timer_;
   ros::Publisher diagnostics_pub_;          //!< /diagnostics
 
   mutable std::mutex mutex_;                                //!< guards everything below

@@ -1,4 +1,4 @@
-// The three components as nodelets: each a shell that builds its wrapper
+// The components as nodelets: each a shell that builds its wrapper
 // from (nh, pnh), so one manager runs the whole loop without serialisation.
 #include <nodelet/nodelet.h>
 #include <pluginlib/class_list_macros.hpp>
@@ -6,6 +6,7 @@
 
 #include <memory>
 
+#include "poi_motion_ros/bag_recorder_ros.hpp"
 #include "poi_motion_ros/controller_ros.hpp"
 #include "poi_motion_ros/table_sim_ros.hpp"
 #include "poi_motion_ros/vision_ros.hpp"
@@ -38,9 +39,11 @@ class WrapperNodelet : public nodelet::Nodelet {
 class TableSimNodelet : public WrapperNodelet<TableSimRos> {};
 class VisionNodelet : public WrapperNodelet<VisionRos> {};
 class ControllerNodelet : public WrapperNodelet<ControllerRos> {};
+class BagRecorderNodelet : public WrapperNodelet<BagRecorderRos> {};
 
 }  // namespace poi_motion_ros
 
 PLUGINLIB_EXPORT_CLASS(poi_motion_ros::TableSimNodelet, nodelet::Nodelet)
 PLUGINLIB_EXPORT_CLASS(poi_motion_ros::VisionNodelet, nodelet::Nodelet)
 PLUGINLIB_EXPORT_CLASS(poi_motion_ros::ControllerNodelet, nodelet::Nodelet)
+PLUGINLIB_EXPORT_CLASS(poi_motion_ros::BagRecorderNodelet, nodelet::Nodelet)

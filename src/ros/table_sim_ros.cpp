@@ -82,6 +82,8 @@ std::string um(double m, int prec = 3) {
 void TableSimOptions::validate(const std::string& ns) const {
   poi_motion::require_in_range(ns + "ack_timeout_s", ack_timeout_s, 1e-6, 1e6);
   poi_motion::require_in_range(ns + "start_timeout_s", start_timeout_s, 0.0, 1e6);
+  poi_motion::require_in_range(ns + "recorder_close_timeout_s", recorder_close_timeout_s, 0.0, 1e6);
+  poi_motion::require_in_range(ns + "max_real_time_factor", max_real_time_factor, 0.0, 1e6);
   poi_motion::require(tf_every_n_ticks >= 1 && tf_every_n_ticks <= 1000000, ns + "tf_every_n_ticks",
                       tf_every_n_ticks, "must be an integer in [1, 1000000]");
   poi_motion::require(clock_every_n_ticks >= 1 && clock_every_n_ticks <= 1000000, ns + "clock_every_n_ticks",
@@ -99,6 +101,10 @@ TableSimOptions TableSimRos::read_options(const ros::NodeHandle& pnh) {
   o.clock_every_n_ticks = optional_param(pnh, "clock_every_n_ticks", o.clock_every_n_ticks, "an integer");
   o.wait_for_summary_subscriber =
       optional_param(pnh, "wait_for_summary_subscriber", o.wait_for_summary_subscriber, "a bool");
+  o.max_real_time_factor = optional_param(pnh, "max_real_time_factor", o.max_real_time_factor, "a number");
+  o.wait_for_recorder = optional_param(pnh, "wait_for_recorder", o.wait_for_recorder, "a bool");
+  o.recorder_close_timeout_s =
+      optional_param(pnh, "recorder_close_timeout_s", o.recorder_close_timeout_s, "a number of seconds");
   o.validate(pnh.getNamespace() + "/");
   return o;
 }
@@ -137,6 +143,9 @@ TableSimRos::TableSimRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh
     frame_info_pub_ = nh_.advertise<poi_motion::FrameInfo>("camera/frame_info", kQueue);
     it_ = std::make_unique<image_transport::ImageTransport>(nh_);
     image_pub_ = it_->advertise("camera/image", kQueue);
+    // Only to see whether a vision node is up (it publishes vision/measurement):
+    // a frame nobody will localise is not waited for.
+    vision_watch_sub_ = nh_.subscribe("vision/measurement", kQueue, &TableSimRos::on_vision_measurement, this, hints);
   } else {
     measurement_pub_ = nh_.advertise<poi_motion::VisionMeasurement>("vision/measurement", kQueue);
   }
@@ -146,8 +155,14 @@ TableSimRos::TableSimRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh
   tf_broadcaster_ = std::make_unique<tf2_ros::TransformBroadcaster>();
   command_sub_ = nh_.subscribe("command", kQueue, &TableSimRos::on_command, this, hints);
   ack_sub_ = nh_.subscribe("vision/ack", kQueue, &TableSimRos::on_ack, this, hints);
+  if (opt_.wait_for_recorder) {
+    recorder_ready_sub_ = nh_.subscribe("recorder/ready", 1, &TableSimRos::on_recorder_ready, this, hints);
+    recorder_closed_sub_ = nh_.subscribe("recorder/closed", 1, &TableSimRos::on_recorder_closed, this, hints);
+  }
   ack_timer_ = nh_.createWallTimer(ros::WallDuration(opt_.ack_timeout_s), &TableSimRos::on_ack_timeout, this,
                                    /*oneshot=*/true, /*autostart=*/false);
+  pace_timer_ = nh_.createWallTimer(ros::WallDuration(1e-3), &TableSimRos::on_pace_timer, this,
+                                    /*oneshot=*/true, /*autostart=*/false);
   ROS_INFO("table_sim: %s, %s machine, seed %llu, %zu dies x %d ticks (h = %g ms), %s; waiting up to %g s for the "
            "controller%s",
            sc_.name.c_str(), poi_motion::to_string(sc_.machine), static_cast<unsigned long long>(seed_),
@@ -162,6 +177,10 @@ TableSimRos::~TableSimRos() {
   // Removes the callbacks (waiting for one in progress) before the state goes.
   command_sub_.shutdown();
   ack_sub_.shutdown();
+  recorder_ready_sub_.shutdown();
+  recorder_closed_sub_.shutdown();
+  vision_watch_sub_.shutdown();
+  pace_timer_.stop();
   ack_timer_.stop();
   start_timer_.stop();
   shutdown_timer_.stop();
@@ -216,7 +235,36 @@ void TableSimRos::on_wall_tick(const ros::SteadyTimerEvent& ev) {
   wall_tick((ev.current_real - ev.current_expected).toSec());
 }
 
-void TableSimRos::on_shutdown_timer(const ros::WallTimerEvent&) { ros::requestShutdown(); }
+void TableSimRos::on_shutdown_timer(const ros::WallTimerEvent&) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  // With a recorder, the bag is closed before the run ends (or we give up
+  // after ~recorder_close_timeout_s and say so).
+  if (opt_.wait_for_recorder && !recorder_closed_) {
+    if ((ros::WallTime::now() - finish_wall_).toSec() < opt_.recorder_close_timeout_s) return;
+    ROS_ERROR("table_sim: the recorder did not close its bag within %g s; shutting down anyway",
+              opt_.recorder_close_timeout_s);
+  }
+  ros::requestShutdown();  // idempotent: the repeats until the process ends are harmless
+}
+
+void TableSimRos::on_vision_measurement(const poi_motion::VisionMeasurement::ConstPtr&) {}
+
+void TableSimRos::on_pace_timer(const ros::WallTimerEvent&) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  pace_armed_ = false;
+  try_advance();
+}
+
+void TableSimRos::on_recorder_ready(const std_msgs::Bool::ConstPtr& msg) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  recorder_ready_ = recorder_ready_ || msg->data;
+}
+
+void TableSimRos::on_recorder_closed(const std_msgs::UInt64::ConstPtr& msg) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  recorder_closed_ = true;
+  ROS_INFO("table_sim: the recorder closed its bag (%llu messages)", static_cast<unsigned long long>(msg->data));
+}
 
 // ---------------------------------------------------------------------------
 // Start.
@@ -236,14 +284,17 @@ TableSimRos::Peers TableSimRos::peers() const {
     measurements = need(image_pub_.getNumSubscribers() > 0, "a subscriber of camera/image (the vision node)");
     measurements = need(frame_info_pub_.getNumSubscribers() > 0,
                         "a subscriber of camera/frame_info (the vision node)") && measurements;
+    measurements = need(vision_watch_sub_.getNumPublishers() > 0,
+                        "a publisher of vision/measurement (the vision node)") && measurements;
   } else {
     measurements = need(measurement_pub_.getNumSubscribers() > 0,
                         "a subscriber of vision/measurement (the controller)");
   }
   const bool reporter = !opt_.wait_for_summary_subscriber ||
                         need(summary_pub_.getNumSubscribers() > 0, "a subscriber of trial_summary (the reporter)");
+  const bool recorder = !opt_.wait_for_recorder || need(recorder_ready_, "the bag recorder (recorder/ready)");
   p.controller = encoder && command;
-  p.all = p.controller && ack && measurements && reporter;
+  p.all = p.controller && ack && measurements && reporter && recorder;
   p.missing = missing.str();
   return p;
 }
@@ -310,8 +361,23 @@ void TableSimRos::begin_tick(std::int64_t k) {
   const poi_motion::Capture cap = m.capture(predicted_poi_table_m_, frame_);
   if (cap.captured) {
     ++frames_this_die_;
-    publish_frame(cap, stamp);
-    in_flight_.push_back({++stats_.measurements_published, cap.release_tick});
+    // A frame nobody would localise is not published (nor waited for): the
+    // controller runs on the encoder meanwhile and says so in its
+    // diagnostics.  Only published frames are numbered, so the controller's
+    // count of measurements stays comparable when a vision node comes back.
+    const bool vision_up = !full_ || vision_watch_sub_.getNumPublishers() > 0;
+    if (vision_up) {
+      publish_frame(cap, stamp);
+      in_flight_.push_back({++stats_.measurements_published, cap.release_tick});
+    } else {
+      ++stats_.frames_without_vision;
+    }
+    if (vision_up != vision_was_up_) {
+      ROS_WARN("table_sim: tick %lld: %s", static_cast<long long>(k),
+               vision_up ? "a vision node is back; frames are published and waited for again"
+                         : "no vision node: frames are neither published nor waited for");
+      vision_was_up_ = vision_up;
+    }
   }
   // Released by now: the controller must hold everything up to the latest of
   // them (measurements travel in publish order).
@@ -343,6 +409,20 @@ void TableSimRos::try_advance() {
   if (ack_timer_armed_) {
     ack_timer_armed_ = false;
     ack_timer_.stop();
+  }
+  if (opt_.max_real_time_factor > 0.0) {
+    // Paced: tick k not before k h / factor of wall time after tick 0.
+    const double ahead_s = static_cast<double>(k_) * sc_.h_encoder_s / opt_.max_real_time_factor -
+                           (ros::WallTime::now() - start_wall_).toSec();
+    if (ahead_s > 0.0) {
+      if (!pace_armed_) {
+        pace_armed_ = true;
+        pace_timer_.setPeriod(ros::WallDuration(ahead_s));
+        pace_timer_.stop();
+        pace_timer_.start();
+      }
+      return;
+    }
   }
   phase_ = Phase::kWaitingForCommand;
   publish_encoder(tick_stamp(k_));
@@ -488,15 +568,16 @@ bool TableSimRos::end_tick(double force_n, double z_hat_m) {
 
 void TableSimRos::finish() {
   phase_ = Phase::kDone;
-  stats_.wall_time_s = (ros::WallTime::now() - start_wall_).toSec();
+  finish_wall_ = ros::WallTime::now();
+  stats_.wall_time_s = (finish_wall_ - start_wall_).toSec();
   if (ack_timer_armed_) {
     ack_timer_armed_ = false;
     ack_timer_.stop();
   }
   log_table();
   if (opt_.shutdown_when_done) {
-    shutdown_timer_ = nh_.createWallTimer(ros::WallDuration(kShutdownGraceS), &TableSimRos::on_shutdown_timer, this,
-                                          /*oneshot=*/true);
+    // Repeats: with a recorder it waits for recorder/closed.
+    shutdown_timer_ = nh_.createWallTimer(ros::WallDuration(kShutdownGraceS), &TableSimRos::on_shutdown_timer, this);
   }
 }
 
@@ -595,11 +676,12 @@ void TableSimRos::log_table() const {
     o << line;
   }
   std::snprintf(line, sizeof(line),
-                "  measurements: %llu published, %llu acked, %llu late; ack waits %llu; commands: %llu stale, "
-                "%llu missed, %llu non-finite",
+                "  measurements: %llu published, %llu acked, %llu late, %llu frames dropped without a vision node; ack waits %llu; "
+                "commands: %llu stale, %llu missed, %llu non-finite",
                 static_cast<unsigned long long>(stats_.measurements_published),
                 static_cast<unsigned long long>(stats_.measurements_acked),
                 static_cast<unsigned long long>(stats_.late_measurements),
+                static_cast<unsigned long long>(stats_.frames_without_vision),
                 static_cast<unsigned long long>(stats_.ack_waits),
                 static_cast<unsigned long long>(stats_.stale_commands),
                 static_cast<unsigned long long>(stats_.missed_commands),

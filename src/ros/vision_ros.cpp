@@ -84,7 +84,6 @@ VisionRos::VisionRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_motion::
   latency_s_.reserve(static_cast<std::size_t>(diagnostics_every_frames_));
   latency_scratch_s_.reserve(static_cast<std::size_t>(diagnostics_every_frames_));
 
-  measurement_pub_ = nh_.advertise<Msg>("vision/measurement", 100);
   if (diagnostics_every_frames_ > 0) {
     diagnostics_pub_ = nh_.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
   }
@@ -93,6 +92,10 @@ VisionRos::VisionRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_motion::
   info_sub_ = nh_.subscribe("camera/frame_info", 100, &VisionRos::on_frame_info, this, hints);
   image_sub_ = it_.subscribe("camera/image", 100, &VisionRos::on_image, this,
                              image_transport::TransportHints("raw", hints, pnh_));
+  // vision/measurement is advertised once both camera topics are connected:
+  // the simulator takes that publisher as "a vision node is up" and from then
+  // on waits for every frame, so none may go unseen.
+  advertise_timer_ = nh_.createWallTimer(ros::WallDuration(kAdvertisePollS), &VisionRos::on_advertise_poll, this);
   ROS_INFO("vision: localiser %s, pixel %.3g um, delay mode %s", localizer_.params().subpixel ? "sub-pixel" : "pixel",
            localizer_.params().pixel_m * 1e6, mode.c_str());
 }
@@ -105,6 +108,20 @@ std::uint64_t VisionRos::frames_processed() const {
 std::uint64_t VisionRos::frames_unmatched() const {
   std::lock_guard<std::mutex> lock(mutex_);
   return unmatched_;
+}
+
+VisionRos::~VisionRos() {
+  advertise_timer_.stop();
+  info_sub_.shutdown();
+  image_sub_.shutdown();
+}
+
+void VisionRos::on_advertise_poll(const ros::WallTimerEvent&) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (measurement_pub_ || info_sub_.getNumPublishers() == 0 || image_sub_.getNumPublishers() == 0) return;
+  measurement_pub_ = nh_.advertise<Msg>("vision/measurement", 100);
+  advertise_timer_.stop();
+  ROS_INFO("vision: connected to the camera; publishing vision/measurement");
 }
 
 void VisionRos::on_frame_info(const poi_motion::FrameInfoConstPtr& info) {
@@ -178,7 +195,11 @@ void VisionRos::process(const sensor_msgs::ImageConstPtr& image, const poi_motio
   out->position_m = info.roi_center_m + m.x_m;
   out->status = static_cast<std::uint8_t>(m.status);
   out->confidence = m.confidence;
-  measurement_pub_.publish(out);
+  if (measurement_pub_) {
+    measurement_pub_.publish(out);
+  } else {
+    ++unmatched_;  // before vision/measurement is up nobody waits for it
+  }
 
   ++processed_;
   ++status_counts_[static_cast<std::size_t>(m.status) < kStatusCount ? static_cast<std::size_t>(m.status) : 0];

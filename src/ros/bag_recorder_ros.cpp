@@ -1,0 +1,134 @@
+#include "poi_motion_ros/bag_recorder_ros.hpp"
+
+#include <algorithm>
+#include <filesystem>
+#include <sstream>
+
+#include <poi_motion/TrialSummary.h>
+#include <std_msgs/Bool.h>
+#include <std_msgs/UInt64.h>
+
+#include "poi_motion/validation.hpp"
+
+namespace poi_motion_ros {
+
+namespace {
+
+constexpr double kPollS = 0.05;
+
+std::vector<std::string> read_names(const ros::NodeHandle& pnh, const std::string& key, bool required,
+                                    const std::vector<std::string>& fallback) {
+  if (!pnh.hasParam(key)) {
+    if (required) throw poi_motion::ConfigError(pnh.resolveName(key) + ": missing (a list of topic names)");
+    return fallback;
+  }
+  std::vector<std::string> v;
+  if (!pnh.getParam(key, v)) {
+    // roslaunch passes a space-separated string more easily than a list.
+    std::string s;
+    if (!pnh.getParam(key, s)) throw poi_motion::ConfigError(pnh.resolveName(key) + ": must be a list of topic names");
+    std::istringstream in(s);
+    for (std::string t; in >> t;) v.push_back(t);
+  }
+  if (required && v.empty()) throw poi_motion::ConfigError(pnh.resolveName(key) + ": must name at least one topic");
+  return v;
+}
+
+}  // namespace
+
+BagRecorderRos::BagRecorderRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
+  if (!pnh_.getParam("bag", path_) || path_.empty())
+    throw poi_motion::ConfigError(pnh_.resolveName("bag") + ": missing (the output .bag path)");
+  for (const std::string& t : read_names(pnh_, "topics", true, {})) topics_.push_back(nh_.resolveName(t));
+  for (const std::string& t : read_names(pnh_, "wait_for", false, topics_)) {
+    const std::string r = nh_.resolveName(t);
+    if (std::find(topics_.begin(), topics_.end(), r) == topics_.end())
+      throw poi_motion::ConfigError(pnh_.resolveName("wait_for") + " = " + t + ": not one of ~topics");
+    wait_for_.push_back(r);
+  }
+  int queue = 1000000;
+  if (pnh_.hasParam("queue_size") && !pnh_.getParam("queue_size", queue))
+    throw poi_motion::ConfigError(pnh_.resolveName("queue_size") + ": must be an integer");
+  poi_motion::require_in_range(pnh_.resolveName("queue_size"), queue, 1, 100000000);
+  if (pnh_.hasParam("quiet_s") && !pnh_.getParam("quiet_s", quiet_s_))
+    throw poi_motion::ConfigError(pnh_.resolveName("quiet_s") + ": must be a number");
+  poi_motion::require_in_range(pnh_.resolveName("quiet_s"), quiet_s_, 0.0, 60.0);
+  summary_topic_ = nh_.resolveName("trial_summary");
+
+  const std::filesystem::path folder = std::filesystem::path(path_).parent_path();
+  if (!folder.empty()) std::filesystem::create_directories(folder);
+  bag_.open(path_, rosbag::bagmode::Write);  // throws rosbag::BagException naming the file
+  open_ = true;
+  last_message_ = ros::WallTime::now();
+
+  ready_pub_ = nh_.advertise<std_msgs::Bool>("recorder/ready", 1, /*latch=*/true);
+  closed_pub_ = nh_.advertise<std_msgs::UInt64>("recorder/closed", 1, /*latch=*/true);
+  const ros::TransportHints hints = ros::TransportHints().tcpNoDelay();
+  for (const std::string& t : topics_) {
+    counts_[t] = 0;
+    boost::function<void(const ros::MessageEvent<topic_tools::ShapeShifter const>&)> cb =
+        [this, t](const ros::MessageEvent<topic_tools::ShapeShifter const>& ev) { on_message(t, ev); };
+    subs_.push_back(nh_.subscribe<topic_tools::ShapeShifter>(t, static_cast<std::uint32_t>(queue), cb,
+                                                             ros::VoidConstPtr(), hints));
+  }
+  ROS_INFO("recorder: %zu topics to %s", topics_.size(), path_.c_str());
+  poll_timer_ = nh_.createWallTimer(ros::WallDuration(kPollS), &BagRecorderRos::on_poll, this);
+}
+
+BagRecorderRos::~BagRecorderRos() {
+  poll_timer_.stop();
+  for (ros::Subscriber& s : subs_) s.shutdown();
+  std::lock_guard<std::mutex> lock(mutex_);
+  close_bag();
+}
+
+std::map<std::string, std::uint64_t> BagRecorderRos::counts() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return counts_;
+}
+
+void BagRecorderRos::on_message(const std::string& topic,
+                                const ros::MessageEvent<topic_tools::ShapeShifter const>& ev) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!open_) return;
+  const ros::Time t = std::max(ev.getReceiptTime(), ros::TIME_MIN);
+  bag_.write(topic, t, *ev.getConstMessage(), ev.getConnectionHeaderPtr());
+  ++counts_[topic];
+  ++total_;
+  last_message_ = ros::WallTime::now();
+  if (topic == summary_topic_ && ev.getConstMessage()->instantiate<poi_motion::TrialSummary>()->last)
+    run_over_ = true;
+}
+
+void BagRecorderRos::on_poll(const ros::WallTimerEvent&) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!ready_) {
+    std::size_t i = 0;
+    for (const std::string& t : topics_) {
+      const bool waited = std::find(wait_for_.begin(), wait_for_.end(), t) != wait_for_.end();
+      if (waited && subs_[i].getNumPublishers() == 0) return;
+      ++i;
+    }
+    ready_ = true;
+    std_msgs::Bool b;
+    b.data = true;
+    ready_pub_.publish(b);
+    ROS_INFO("recorder: every awaited topic has a publisher; ready");
+  }
+  if (open_ && run_over_ && (ros::WallTime::now() - last_message_).toSec() >= quiet_s_) close_bag();
+}
+
+void BagRecorderRos::close_bag() {
+  if (!open_) return;
+  open_ = false;
+  bag_.close();
+  std::ostringstream o;
+  for (const auto& [topic, n] : counts_) o << " " << topic << "=" << n;
+  ROS_INFO("recorder: %s closed, %llu messages:%s", path_.c_str(), static_cast<unsigned long long>(total_),
+           o.str().c_str());
+  std_msgs::UInt64 c;
+  c.data = total_;
+  closed_pub_.publish(c);
+}
+
+}  // namespace poi_motion_ros
