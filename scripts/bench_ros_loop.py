@@ -1,0 +1,149 @@
+#!/usr/bin/python3
+"""Benchmark of the ROS loop: lock-step ticks per second with one nodelet
+manager and with separate node processes, their real-time factors, which hop
+costs most, and the wall-clock mode's tick jitter.  Prints rows.
+
+    scripts/bench_ros_loop.py [--dies N] [--repeats R]
+
+Needs a built and sourced workspace (source install/setup.sh) and no ROS
+master running: each run is its own roslaunch, which starts and stops one.
+
+Lock-step speed is the simulator's own figure (its log line "X s simulated in
+Y s wall"), measured from tick 0 to the last force.  The single-process runner
+(poi_run, same scenario) gives what the computation alone costs, so the rest
+of a ROS run's wall time is messaging:
+
+  per tick   (synthetic machine): encoder -> controller -> command -> simulator,
+             the round trip every tick waits for;
+  per frame  (full machine, beyond the synthetic run and beyond poi_run's own
+             rendering + localisation): camera/image + frame_info -> vision ->
+             vision/measurement -> controller -> vision/ack -> simulator.
+"""
+import argparse
+import os
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+LINE = re.compile(r"lock-step: ([0-9.]+) s simulated in ([0-9.]+) s wall")
+H_ENCODER_S = 1.25e-4
+OFFSETS = [20, 15, 10, 5, 0, 5, 10, 15]  # 5 um steps: neighbours never touch
+
+
+def scenario_file(folder, dies, machine):
+    path = os.path.join(folder, "bench_%s_%d.yaml" % (machine, dies))
+    with open(path, "w") as f:
+        f.write("name: \"ROS loop benchmark, %d dies\"\nseed: 1\nsimulation: {machine: %s}\n" % (dies, machine))
+        f.write("dies: {offsets_um: [%s]}\n" % ", ".join(str(OFFSETS[i % len(OFFSETS)]) for i in range(dies)))
+        f.write("sensors: {h_vision_ms: 1.0}\n")
+    return path
+
+
+def roslaunch(args, timeout=600):
+    out = subprocess.run(["roslaunch", "poi_motion", "experiment.launch"] + args, capture_output=True, text=True,
+                         timeout=timeout).stdout
+    return out
+
+
+def lockstep(scenario, machine, nodelets):
+    out = roslaunch(["scenario:=" + scenario, "machine:=" + machine, "nodelets:=" + nodelets])
+    m = LINE.search(out)
+    if not m:
+        sys.exit("bench_ros_loop: no lock-step summary in the roslaunch output:\n" + out[-3000:])
+    return float(m.group(1)), float(m.group(2))
+
+
+def poi_run_wall(poi_run, scenario, machine):
+    t0 = time.perf_counter()
+    subprocess.run([poi_run, scenario, "--machine", machine], check=True, capture_output=True)
+    return time.perf_counter() - t0
+
+
+def wall_clock_jitter(scenario):
+    """Runs the wall-clock mode and returns the controller's last diagnostic values."""
+    import rospy
+    from diagnostic_msgs.msg import DiagnosticArray
+    proc = subprocess.Popen(["roslaunch", "poi_motion", "experiment.launch", "scenario:=" + scenario,
+                             "machine:=synthetic", "sim_time:=false", "shutdown_when_done:=false",
+                             "wait_for_summary:=true"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    last = {}
+    try:
+        time.sleep(2.0)
+        rospy.init_node("bench_ros_loop", anonymous=True, disable_signals=True)
+        from poi_motion.msg import TrialSummary
+        done = []
+        rospy.Subscriber("/trial_summary", TrialSummary, lambda m: done.append(m.last), queue_size=100)
+
+        def on_diag(arr):
+            for st in arr.status:
+                if st.name == "poi_motion controller":
+                    last.clear()
+                    last.update({kv.key: kv.value for kv in st.values})
+        rospy.Subscriber("/diagnostics", DiagnosticArray, on_diag, queue_size=100)
+        t0 = time.time()
+        while not any(done) and time.time() - t0 < 300:
+            time.sleep(0.05)
+        time.sleep(0.3)
+    finally:
+        proc.terminate()
+        proc.wait(30)
+    return last
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--dies", type=int, default=40, help="dies per synthetic run (400 ticks each; default 40)")
+    ap.add_argument("--full-dies", type=int, default=10, help="dies per full-machine run (default 10)")
+    ap.add_argument("--repeats", type=int, default=3, help="runs per row; the median is printed (default 3)")
+    ap.add_argument("--poi-run", default=None, help="path of poi_run (default: beside this script)")
+    a = ap.parse_args()
+    poi_run = a.poi_run or os.path.join(os.path.dirname(os.path.abspath(__file__)), "poi_run")
+    if not os.path.exists(poi_run):
+        sys.exit("bench_ros_loop: no poi_run at %s (give --poi-run)" % poi_run)
+
+    with tempfile.TemporaryDirectory() as tmp:
+        rows = {}
+        print("%-10s %-9s %6s %8s %9s %11s %9s" % ("machine", "layout", "dies", "ticks", "wall_s", "ticks_per_s",
+                                                    "x_real"))
+        for machine, dies in (("synthetic", a.dies), ("full", a.full_dies)):
+            sc = scenario_file(tmp, dies, machine)
+            for layout, nodelets in (("nodelets", "true"), ("nodes", "false")):
+                runs = [lockstep(sc, machine, nodelets) for _ in range(a.repeats)]
+                sim_s = runs[0][0]
+                wall_s = statistics.median(w for _, w in runs)
+                ticks = round(sim_s / H_ENCODER_S)
+                rows[(machine, layout)] = (ticks, wall_s, dies)
+                print("%-10s %-9s %6d %8d %9.3f %11.0f %9.2f" % (machine, layout, dies, ticks, wall_s,
+                                                                  ticks / wall_s, sim_s / wall_s))
+            rows[(machine, "poi_run")] = statistics.median(poi_run_wall(poi_run, sc, machine)
+                                                           for _ in range(a.repeats))
+
+        print()
+        print("%-9s %-34s %12s" % ("layout", "hop", "cost_us"))
+        for layout in ("nodelets", "nodes"):
+            ticks_s, wall_s, dies_s = rows[("synthetic", layout)]
+            per_tick = (wall_s - rows[("synthetic", "poi_run")]) / ticks_s
+            ticks_f, wall_f, dies_f = rows[("full", layout)]
+            frames = dies_f * 50
+            compute_per_frame = (rows[("full", "poi_run")] - rows[("synthetic", "poi_run")] * dies_f / dies_s) / frames
+            per_frame = (wall_f - ticks_f * (wall_s / ticks_s)) / frames - compute_per_frame
+            print("%-9s %-34s %12.1f" % (layout, "encoder->command round trip /tick", per_tick * 1e6))
+            print("%-9s %-34s %12.1f" % (layout, "image->measurement->ack /frame", per_frame * 1e6))
+        print("%-9s %-34s %12.1f" % ("-", "render + localise (poi_run) /frame", compute_per_frame * 1e6))
+
+        print()
+        d = wall_clock_jitter(scenario_file(tmp, 5, "synthetic"))
+        if d:
+            print("wall-clock mode (synthetic, 5 dies, nodelets): tick jitter p50 %s us, p99 %s us, max %s us over %s "
+                  "periods; %s deadline misses; worst callback %s us" % (
+                      d.get("tick jitter p50 [us]"), d.get("tick jitter p99 [us]"), d.get("tick jitter max [us]"),
+                      d.get("tick jitter samples"), d.get("deadline misses"), d.get("callback max [us]")))
+        else:
+            print("wall-clock mode: no controller diagnostics received")
+
+
+if __name__ == "__main__":
+    main()
