@@ -21,11 +21,13 @@ run="$POI_REPO/install/poi_motion/lib/poi_motion/poi_run"
 # The same scenario through ROS: nodelets in one manager, lock-step simulated
 # time; gives the full machine's single run above, number for number.
 mkdir -p "$out/ros"
-roslaunch -p 11311 poi_motion experiment.launch scenario:="$scenario" report:="$out/ros" > "$out/ros/launch.log" 2>&1
+roslaunch -p 11311 poi_motion experiment.launch scenario:="$scenario" report:="$out/ros" record:=true \
+  > "$out/ros/launch.log" 2>&1
 echo
 echo "ROS run (roslaunch poi_motion experiment.launch, nodelets, lock-step; log in $out/ros/launch.log):"
 cat "$out/ros/table.txt"
+grep -o "recorder: .* closed, [0-9]* messages:.*" "$out/ros/launch.log" | sed 's/\x1b\[[0-9;]*m//g' || true
 echo
 echo "report: $out/table.txt (estimators, per-die tables), $out/machines.txt (synthetic vs full machine),"
-echo "        $out/ros/table.txt, $out/ros/trial_summary.csv (the ROS run),"
+echo "        $out/ros/table.txt, $out/ros/trial_summary.csv, $out/ros/run.bag (the ROS run),"
 echo "        $out/metrics.json, $out/machines.json, $out/series.csv, $out/series_full.csv (time series, SI units)"
