@@ -97,7 +97,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--dies", type=int, default=40, help="dies per synthetic run (400 ticks each; default 40)")
     ap.add_argument("--full-dies", type=int, default=10, help="dies per full-machine run (default 10)")
-    ap.add_argument("--repeats", type=int, default=3, help="runs per row; the median is printed (default 3)")
+    ap.add_argument("--repeats", type=int, default=5, help="runs per row; the median is printed (default 3)")
     ap.add_argument("--poi-run", default=None, help="path of poi_run (default: beside this script)")
     a = ap.parse_args()
     poi_run = a.poi_run or os.path.join(os.path.dirname(os.path.abspath(__file__)), "poi_run")
@@ -129,9 +129,10 @@ def main():
             ticks_f, wall_f, dies_f = rows[("full", layout)]
             frames = dies_f * 50
             compute_per_frame = (rows[("full", "poi_run")] - rows[("synthetic", "poi_run")] * dies_f / dies_s) / frames
-            per_frame = (wall_f - ticks_f * (wall_s / ticks_s)) / frames - compute_per_frame
+            frame_total = (wall_f - ticks_f * (wall_s / ticks_s)) / frames
             print("%-9s %-34s %12.1f" % (layout, "encoder->command round trip /tick", per_tick * 1e6))
-            print("%-9s %-34s %12.1f" % (layout, "image->measurement->ack /frame", per_frame * 1e6))
+            print("%-9s %-34s %12.1f" % (layout, "frame: render+image+localise+ack", frame_total * 1e6))
+            print("%-9s %-34s %12.1f" % (layout, "  of which messaging (- poi_run)", (frame_total - compute_per_frame) * 1e6))
         print("%-9s %-34s %12.1f" % ("-", "render + localise (poi_run) /frame", compute_per_frame * 1e6))
 
         print()
