@@ -27,6 +27,7 @@ find_package(yaml-cpp REQUIRED)
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(ODE REQUIRED IMPORTED_TARGET ode)
+pkg_check_modules(MATIO REQUIRED IMPORTED_TARGET matio)
 
 set(POI_MOTION_WARNINGS -Wall -Wextra -Werror)
 
@@ -49,13 +50,14 @@ add_library(poi_motion_core
   src/core/ode_table.cpp
   src/core/camera.cpp
   src/core/die_localizer.cpp
+  src/core/mat_file.cpp
 )
 add_library(poi_motion::core ALIAS poi_motion_core)
 target_compile_features(poi_motion_core PUBLIC cxx_std_17)
 target_include_directories(poi_motion_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:include>)
-target_link_libraries(poi_motion_core PUBLIC Eigen3::Eigen ${OpenCV_LIBS} PRIVATE yaml-cpp PkgConfig::ODE)
+target_link_libraries(poi_motion_core PUBLIC Eigen3::Eigen ${OpenCV_LIBS} PRIVATE yaml-cpp PkgConfig::ODE PkgConfig::MATIO)
 target_include_directories(poi_motion_core SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 target_compile_options(poi_motion_core PRIVATE ${POI_MOTION_WARNINGS})
 set_target_properties(poi_motion_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
@@ -135,6 +137,7 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
   poi_add_gtest(test_ode_table test/test_ode_table.cpp)
   poi_add_gtest(test_camera test/test_camera.cpp)
   poi_add_gtest(test_die_localizer test/test_die_localizer.cpp)
+  poi_add_gtest(test_mat_file test/test_mat_file.cpp)
 
   # Independent oracles in Python (SciPy): /usr/bin/python3 has SciPy, the
   # pyenv python3 first on PATH does not.

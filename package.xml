@@ -33,6 +33,7 @@
   <depend>yaml-cpp</depend>
   <depend>libopencv-dev</depend>
   <depend>libode-dev</depend>
+  <depend>libmatio-dev</depend>
 
   <test_depend>gtest</test_depend>
   <test_depend>benchmark</test_depend>

@@ -12,7 +12,7 @@ PACKAGES=(
   python3-colcon-library-path python3-colcon-parallel-executor python3-colcon-recursive-crawl
   python3-colcon-test-result python3-colcon-bash python3-colcon-package-selection
   python3-colcon-output
-  libeigen3-dev libyaml-cpp-dev libopencv-dev libode-dev
+  libeigen3-dev libyaml-cpp-dev libopencv-dev libode-dev libmatio-dev
   libgtest-dev libbenchmark-dev
   python3-numpy python3-scipy python3-yaml
   ros-base-dev libroscpp-dev python3-rospy python3-rostest librostest-dev librosbag-dev python3-rosbag
