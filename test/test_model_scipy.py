@@ -3,7 +3,7 @@
 
 Usage: /usr/bin/python3 test/test_model_scipy.py PATH_TO_poi_run
 
-For every config/*.yaml (config is ../config relative to this file) it runs
+For every config/scenario*.yaml (config is ../config relative to this file) it runs
 `poi_run CONFIG --print-model`, which prints one JSON line
 
     {"mass_kg", "damping_n_s_per_m", "h_s", "sigma_force_n", "F", "G", "Q"}
@@ -116,10 +116,10 @@ def check_model(tc, model, m=None, c=None, h=None, sigma=None):
 
 
 class ConfigModels(unittest.TestCase):
-    """One test per config/*.yaml (methods added below)."""
+    """One test per config/scenario*.yaml (methods added below)."""
 
     def test_config_dir_not_empty(self):
-        self.assertTrue(glob.glob(os.path.join(CONFIG_DIR, "*.yaml")), "no config/*.yaml in " + CONFIG_DIR)
+        self.assertTrue(glob.glob(os.path.join(CONFIG_DIR, "scenario*.yaml")), "no config/scenario*.yaml in " + CONFIG_DIR)
 
 
 def _make_config_test(path):
@@ -128,7 +128,7 @@ def _make_config_test(path):
     return test
 
 
-for _path in sorted(glob.glob(os.path.join(CONFIG_DIR, "*.yaml"))):
+for _path in sorted(glob.glob(os.path.join(CONFIG_DIR, "scenario*.yaml"))):
     _name = "test_config_" + os.path.splitext(os.path.basename(_path))[0]
     setattr(ConfigModels, _name, _make_config_test(_path))
 

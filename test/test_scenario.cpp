@@ -34,7 +34,11 @@ void expect_si(double actual, double expected, const std::string& what) {
 std::vector<std::string> config_files() {
   std::vector<std::string> out;
   for (const auto& entry : fs::directory_iterator(kConfigDir)) {
-    if (entry.is_regular_file() && entry.path().extension() == ".yaml") out.push_back(entry.path().string());
+    // Scenario files are config/scenario*.yaml (config/ also holds the flexible machine's files).
+    const std::string name = entry.path().filename().string();
+    if (entry.is_regular_file() && entry.path().extension() == ".yaml" && name.rfind("scenario", 0) == 0) {
+      out.push_back(entry.path().string());
+    }
   }
   std::sort(out.begin(), out.end());
   return out;

@@ -1,0 +1,212 @@
+// poi_identify: FRF measurement and low-order fit of the flexible machine
+// (seed 001, section 5.1).
+//
+//   poi_identify [--config flexible_machine.yaml] [--output models.yaml]
+//                [--csv frf.csv] [--seed S]
+//
+// Runs the closed-loop multisine experiment on the flexible simulated machine
+// (the defaults, or the machine / controller / sensors / identification
+// sections of --config), estimates P^y = Y/U from the encoder and P^z from the
+// accelerometer, fits the two-mass model to both without using the
+// simulator's parameters, and writes the models file (YAML: the z^-1 models of
+// force [N] -> position [m] at h and the fitted physical parameters) to
+// --output, or to stdout.  --csv writes the measured and fitted FRFs (one row
+// per excited line, units in the column names).  --seed overrides the sensor
+// noise seed.  The summary (lines, coherence, fitted vs configured parameters,
+// fit errors per decade, loop margins on the fitted model) goes to stderr.
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include "poi_motion/experiment/flexible_trial.hpp"
+#include "poi_motion/identification/frf.hpp"
+#include "poi_motion/validation.hpp"
+
+using namespace poi_motion;
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+void usage() {
+  std::fprintf(stderr,
+               "usage: poi_identify [--config flexible_machine.yaml] [--output models.yaml] [--csv frf.csv] "
+               "[--seed S]\n");
+}
+
+double deg(std::complex<double> x) { return std::arg(x) * 180.0 / kPi; }
+
+std::string fmt(const char* f, double x) {
+  char b[64];
+  std::snprintf(b, sizeof(b), f, x);
+  return b;
+}
+
+void print_errors(const char* what, const std::vector<DecadeError>& errs) {
+  for (const DecadeError& e : errs)
+    std::fprintf(stderr, "  %-28s %7.0f-%-7.0f Hz  %3zu lines  rms %.2e  max %.2e\n", what, e.f_lo_hz, e.f_hi_hz,
+                 e.lines, e.rms_rel, e.max_rel);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string config, output, csv;
+  bool seed_given = false;
+  unsigned long long seed = 0;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto value = [&](const char* name) -> std::string {
+      if (i + 1 >= argc) {
+        std::fprintf(stderr, "poi_identify: %s needs a value\n", name);
+        usage();
+        std::exit(2);
+      }
+      return argv[++i];
+    };
+    if (a == "--config") {
+      config = value("--config");
+    } else if (a == "--output") {
+      output = value("--output");
+    } else if (a == "--csv") {
+      csv = value("--csv");
+    } else if (a == "--seed") {
+      const std::string s = value("--seed");
+      char* end = nullptr;
+      seed = std::strtoull(s.c_str(), &end, 10);
+      if (s.empty() || *end != '\0') {
+        std::fprintf(stderr, "poi_identify: --seed = '%s': must be a whole number >= 0\n", s.c_str());
+        return 2;
+      }
+      seed_given = true;
+    } else if (a == "-h" || a == "--help") {
+      usage();
+      return 0;
+    } else {
+      std::fprintf(stderr, "poi_identify: unknown argument '%s'\n", a.c_str());
+      usage();
+      return 2;
+    }
+  }
+
+  try {
+    FlexibleSetup setup;
+    setup.identification.sample_period_s = setup.machine.h_s;
+    if (!config.empty()) setup = load_flexible_setup(config);
+    if (seed_given) setup.machine.seed = seed;
+    setup.validate();
+    const FlexibleMachineConfig& mc = setup.machine;
+    const double h = mc.h_s;
+
+    const FlexibleFrfMeasurement meas = measure_flexible_frf(mc, setup.identification);
+    const TwoMassFit fit = fit_two_mass(meas.encoder, meas.accelerometer, h);
+
+    const std::size_t L = meas.encoder.size();
+    std::vector<std::complex<double>> py_fit(L), acc_fit(L), pz_fit(L);
+    double coh_y = 1.0, coh_z = 1.0, std_y = 0.0, std_z = 0.0;
+    for (std::size_t i = 0; i < L; ++i) {
+      const double f = meas.encoder.f_hz[i];
+      py_fit[i] = discrete_response(fit.encoder_z, f, h);
+      acc_fit[i] = discrete_response(fit.accelerometer_z, f, h);
+      pz_fit[i] = discrete_response(fit.poi_z, f, h);
+      coh_y = std::min(coh_y, meas.encoder.coherence[i]);
+      coh_z = std::min(coh_z, meas.accelerometer.coherence[i]);
+      std_y = std::max(std_y, meas.encoder.std_rel[i]);
+      std_z = std::max(std_z, meas.accelerometer.std_rel[i]);
+    }
+    FlexibleModels models;
+    models.h_s = h;
+    models.encoder = fit.encoder_z;
+    models.poi = fit.poi_z;
+    models.continuous = fit.params;
+    models.encoder_fit_error = fit_errors(meas.encoder.f_hz, meas.encoder.h, py_fit);
+    models.poi_fit_error = fit_errors(meas.accelerometer.f_hz, meas.accelerometer.h, acc_fit);
+
+    const MultisineParams& ms = setup.identification;
+    const std::vector<std::string> header = {
+        "Fitted low-order models of the flexible machine (seed 001, section 5.1).",
+        "Generated by poi_identify; do not edit by hand.  Regenerate from the repository root with",
+        "  poi_identify --config config/flexible_machine.yaml --output config/flexible_models.yaml --csv frf.csv",
+        "  scripts/plot_frf.py frf.csv frf       # Bode plot frf.png / frf.svg",
+        "(poi_identify is in the build tree, or in lib/poi_motion of the install.)",
+        "",
+        "Experiment: closed loop on the encoder (the machine's PID), a random-phase multisine with a flat",
+        "spectrum injected as an input disturbance: " + std::to_string(meas.excitation.bins.size()) + " lines, " +
+            fmt("%g", ms.f_min_hz) + "-" + fmt("%g", ms.f_max_hz) + " Hz, " + fmt("%g", ms.rms_n) + " N RMS, " +
+            std::to_string(ms.periods) + " periods of " + std::to_string(ms.period_samples) + " samples after " +
+            std::to_string(ms.transient_periods) + " discarded; sensor noise seed " + std::to_string(mc.seed) + ".",
+        "P^y = Y/U from the encoder; P^z from the accelerometer at the POI (A/U, mean acceleration over a",
+        "period).  Fit: the two-mass model (Sanathanan-Koerner, then Levenberg-Marquardt with model-based",
+        "alias correction), from the FRFs only.  min coherence " + fmt("%.4f", coh_y) + " (encoder), " +
+            fmt("%.4f", coh_z) + " (accelerometer).",
+        "num / den: b(z^-1) / a(z^-1) of force [N] -> position [m], the exact ZOH discretisation at h_s [s].",
+    };
+    const std::string text = flexible_models_yaml(models, header);
+    if (output.empty()) {
+      std::cout << text;
+    } else {
+      std::ofstream out(output);
+      if (!out) throw std::runtime_error("cannot write '" + output + "'");
+      out << text;
+    }
+
+    if (!csv.empty()) {
+      std::ofstream out(csv);
+      if (!out) throw std::runtime_error("cannot write '" + csv + "'");
+      out << "f_hz,Py_meas_mag_m_per_n,Py_meas_phase_deg,Py_fit_mag_m_per_n,Py_fit_phase_deg,Py_coherence,"
+             "Py_std_rel,Pz_meas_mag_m_per_n,Pz_meas_phase_deg,Pz_fit_mag_m_per_n,Pz_fit_phase_deg,Pz_coherence,"
+             "Pz_std_rel,Pz_true_mag_m_per_n,Pz_true_phase_deg\n";
+      char line[512];
+      for (std::size_t i = 0; i < L; ++i) {
+        std::snprintf(line, sizeof(line),
+                      "%.10g,%.10e,%.6f,%.10e,%.6f,%.6f,%.4e,%.10e,%.6f,%.10e,%.6f,%.6f,%.4e,%.10e,%.6f\n",
+                      meas.encoder.f_hz[i], std::abs(meas.encoder.h[i]), deg(meas.encoder.h[i]), std::abs(py_fit[i]),
+                      deg(py_fit[i]), meas.encoder.coherence[i], meas.encoder.std_rel[i], std::abs(meas.poi.h[i]),
+                      deg(meas.poi.h[i]), std::abs(pz_fit[i]), deg(pz_fit[i]), meas.poi.coherence[i],
+                      meas.poi.std_rel[i], std::abs(meas.poi_true.h[i]), deg(meas.poi_true.h[i]));
+        out << line;
+      }
+    }
+
+    // Summary.
+    const TwoMassParams tru = two_mass_params(mc.table);
+    const TwoMassParams& p = fit.params;
+    std::fprintf(stderr, "poi_identify: %zu lines %.3g-%.4g Hz, crest factor %.2f, max std_rel %.2e (encoder), %.2e "
+                         "(accelerometer)\n",
+                 L, meas.encoder.f_hz.front(), meas.encoder.f_hz.back(), meas.excitation.crest_factor, std_y, std_z);
+    std::fprintf(stderr, "  fitted (configured in the simulator, for comparison only):\n");
+    auto row = [](const char* n, double f, double t) {
+      std::fprintf(stderr, "    %-26s %.6g (%.6g, %+.3f %%)\n", n, f, t, 100.0 * (f / t - 1.0));
+    };
+    row("table_mass_kg", p.table_mass_kg, tru.table_mass_kg);
+    row("table_damping_n_s_per_m", p.table_damping_n_s_per_m, tru.table_damping_n_s_per_m);
+    row("poi_mass_kg", p.poi_mass_kg, tru.poi_mass_kg);
+    row("poi_stiffness_n_per_m", p.poi_stiffness_n_per_m, tru.poi_stiffness_n_per_m);
+    row("poi_damping_n_s_per_m", p.poi_damping_n_s_per_m, tru.poi_damping_n_s_per_m);
+    row("resonance_hz", p.resonance_hz(), tru.resonance_hz());
+    std::fprintf(stderr, "  fit error |model / measured - 1| per decade:\n");
+    print_errors("encoder (Y/U)", models.encoder_fit_error);
+    print_errors("poi (accelerometer A/U)", models.poi_fit_error);
+    const LoopMargins lm = loop_margins(fit.encoder_z, mc.pid, h);
+    std::fprintf(stderr,
+                 "  loop on the fitted P^y: crossover %.1f Hz, phase margin %.1f deg, gain margin %.1f dB at %.0f Hz "
+                 "(gain reduction margin %.1f dB at %.1f Hz), max |S| %.2f, closed-loop spectral radius %.6f (%s)\n",
+                 lm.crossover_hz, lm.phase_margin_deg, lm.gain_margin_db, lm.phase_crossover_hz,
+                 lm.lower_gain_margin_db, lm.lower_phase_crossover_hz, lm.max_sensitivity,
+                 lm.closed_loop_spectral_radius, lm.stable ? "stable" : "UNSTABLE");
+    if (!output.empty()) std::fprintf(stderr, "  wrote %s\n", output.c_str());
+    if (!csv.empty()) std::fprintf(stderr, "  wrote %s\n", csv.c_str());
+  } catch (const ConfigError& e) {
+    std::fprintf(stderr, "poi_identify: %s\n", e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "poi_identify: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}

@@ -1,0 +1,635 @@
+// One trial on the flexible simulated machine, its reference tasks, its FRF
+// experiment and its config files (see
+// include/poi_motion/experiment/flexible_trial.hpp).
+#include "poi_motion/experiment/flexible_trial.hpp"
+
+#include <yaml-cpp/yaml.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <set>
+#include <sstream>
+#include <stdexcept>
+
+#include "poi_motion/statistics.hpp"
+#include "poi_motion/validation.hpp"
+
+namespace poi_motion {
+
+// ---------------------------------------------------------------------------
+// Reference tasks
+
+JerkLimits MoveSegment::limits() const {
+  JerkLimits l;
+  l.v_max_m_per_s = v_max_m_per_s;
+  l.a_max_m_per_s2 = a_max_m_per_s2;
+  l.j_max_m_per_s3 = j_max_m_per_s3;
+  return l;
+}
+
+void MoveSegment::validate(const std::string& prefix) const {
+  const std::string p = prefix + ".";
+  require(std::isfinite(distance_m) && std::fabs(distance_m) <= 10.0, p + "distance_m", distance_m,
+          "must be finite with |distance| <= 10 m");
+  require_positive(p + "v_max_m_per_s", v_max_m_per_s);
+  require_positive(p + "a_max_m_per_s2", a_max_m_per_s2);
+  require_positive(p + "j_max_m_per_s3", j_max_m_per_s3);
+  require_non_negative(p + "dwell_s", dwell_s);
+}
+
+void ReferenceTask::validate(const std::string& prefix) const {
+  const std::string p = prefix + ".";
+  require(!moves.empty() && moves.size() <= 1000, p + "moves (length)", static_cast<double>(moves.size()),
+          "must hold between 1 and 1000 moves");
+  require(std::isfinite(start_m) && std::fabs(start_m) <= 10.0, p + "start_m", start_m,
+          "must be finite with |start| <= 10 m");
+  require_non_negative(p + "lead_in_s", lead_in_s);
+  for (std::size_t i = 0; i < moves.size(); ++i) moves[i].validate(p + "moves[" + std::to_string(i) + "]");
+}
+
+namespace {
+
+MoveSegment move(double distance_mm, double v, double a, double j, double dwell_ms) {
+  MoveSegment m;
+  m.distance_m = distance_mm * 1e-3;
+  m.v_max_m_per_s = v;
+  m.a_max_m_per_s2 = a;
+  m.j_max_m_per_s3 = j;
+  m.dwell_s = dwell_ms * 1e-3;
+  return m;
+}
+
+}  // namespace
+
+ReferenceTask default_task() {
+  ReferenceTask t;
+  t.name = "four_moves";
+  t.start_m = 0.0;
+  t.lead_in_s = 0.02;
+  // Jerk time a / j = 1 ms in every move: the acceleration switches within a
+  // sixth of the 5.9 ms resonance period, so each move rings the POI.
+  t.moves = {move(2.0, 0.25, 10.0, 1.0e4, 50.0), move(-0.5, 0.25, 25.0, 2.5e4, 50.0),
+             move(5.0, 0.25, 5.0, 5.0e3, 50.0), move(-1.0, 0.25, 40.0, 4.0e4, 50.0)};
+  return t;
+}
+
+ReferenceTask second_task() {
+  ReferenceTask t;
+  t.name = "three_moves";
+  t.start_m = 0.0;
+  t.lead_in_s = 0.015;
+  t.moves = {move(3.0, 0.3, 20.0, 3.0e4, 40.0), move(-4.5, 0.3, 8.0, 1.6e4, 60.0), move(1.5, 0.3, 30.0, 6.0e4, 45.0)};
+  return t;
+}
+
+Reference generate_reference(const ReferenceTask& task, double h_s) {
+  task.validate("task");
+  require_positive("h_s", h_s);
+  std::vector<JerkLimitedTrajectory> plans;
+  std::vector<double> starts;
+  double p = task.start_m, t = task.lead_in_s;
+  for (const MoveSegment& m : task.moves) {
+    plans.push_back(JerkLimitedTrajectory::plan(p, p + m.distance_m, m.limits()));
+    starts.push_back(t);
+    t += plans.back().duration_s() + m.dwell_s;
+    p += m.distance_m;
+  }
+  const double total = t;
+  require(total / h_s <= 1e8, "task (duration)", total, "gives more than 1e8 samples at h");
+  const std::size_t n = static_cast<std::size_t>(std::ceil(total / h_s - 1e-9)) + 1;
+  Reference ref;
+  ref.h_s = h_s;
+  ref.t_s.resize(n);
+  ref.r_m.resize(n);
+  ref.v_m_per_s.resize(n);
+  ref.a_m_per_s2.resize(n);
+  ref.j_m_per_s3.resize(n);
+  for (std::size_t i = 0; i < plans.size(); ++i) {
+    ref.move_start_s.push_back(starts[i]);
+    ref.move_end_s.push_back(starts[i] + plans[i].duration_s());
+  }
+  std::size_t seg = 0;
+  for (std::size_t k = 0; k < n; ++k) {
+    const double tk = static_cast<double>(k) * h_s;
+    while (seg + 1 < plans.size() && tk >= starts[seg + 1]) ++seg;
+    Setpoint sp;
+    if (tk < starts[0]) {
+      sp.p_m = task.start_m;
+    } else {
+      sp = plans[seg].at(tk - starts[seg]);
+    }
+    ref.t_s[k] = tk;
+    ref.r_m[k] = sp.p_m;
+    ref.v_m_per_s[k] = sp.v_m_per_s;
+    ref.a_m_per_s2[k] = sp.a_m_per_s2;
+    ref.j_m_per_s3[k] = sp.j_m_per_s3;
+  }
+  return ref;
+}
+
+std::vector<double> rigid_body_feedforward(const Reference& ref, double kv_n_s_per_m, double ka_kg) {
+  require_finite("kv_n_s_per_m", kv_n_s_per_m);
+  require_finite("ka_kg", ka_kg);
+  std::vector<double> f(ref.size());
+  for (std::size_t k = 0; k < f.size(); ++k) f[k] = kv_n_s_per_m * ref.v_m_per_s[k] + ka_kg * ref.a_m_per_s2[k];
+  return f;
+}
+
+// ---------------------------------------------------------------------------
+// The machine
+
+void FlexibleSensorParams::validate(const std::string& prefix) const {
+  const std::string p = prefix + ".";
+  require_non_negative(p + "sigma_encoder_m", sigma_encoder_m);
+  require_non_negative(p + "encoder_resolution_m", encoder_resolution_m);
+  require_non_negative(p + "sigma_accelerometer_m_per_s2", sigma_accelerometer_m_per_s2);
+}
+
+TableParams FlexibleMachineConfig::default_flexible_table() {
+  TableParams t;
+  t.table.mass_kg = 4.0;
+  t.table.damping_n_s_per_m = 40.0;
+  t.coulomb_friction_n = 0.0;
+  t.flexible = true;
+  t.poi_mass_kg = 0.5;
+  t.poi_stiffness_n_per_m = 5.0e5;
+  t.poi_damping_n_s_per_m = 20.0;
+  t.substeps = 8;
+  return t;
+}
+
+PidGains FlexibleMachineConfig::default_flexible_pid() {
+  // Lead around w_c = 2 pi 40 Hz on the rigid body (4.5 kg): zero at w_c / 3,
+  // derivative pole near 3 w_c, |C(j w_c)| = M w_c^2, integral zero at w_c / 8
+  // (rounded: PD zero 13.5 Hz, derivative pole 122 Hz, integral zero 5.0 Hz).
+  PidGains g;
+  g.kp_n_per_m = 9.5e4;
+  g.ki_n_per_m_s = 3.0e6;
+  g.kd_n_s_per_m = 1000.0;
+  g.derivative_tau_s = 1.3e-3;
+  return g;
+}
+
+void FlexibleMachineConfig::validate(const std::string& prefix) const {
+  const std::string p = prefix + ".";
+  require_positive(p + "h_s", h_s);
+  table.validate(p + "table");
+  require(table.flexible, p + "table.flexible", table.flexible ? 1.0 : 0.0, "must be true (the flexible machine)");
+  pid.validate(p + "pid");
+  sensors.validate(p + "sensors");
+}
+
+TwoMassParams two_mass_params(const TableParams& t) {
+  TwoMassParams p;
+  p.table_mass_kg = t.table.mass_kg;
+  p.table_damping_n_s_per_m = t.table.damping_n_s_per_m;
+  p.poi_mass_kg = t.poi_mass_kg;
+  p.poi_stiffness_n_per_m = t.poi_stiffness_n_per_m;
+  p.poi_damping_n_s_per_m = t.poi_damping_n_s_per_m;
+  return p;
+}
+
+FlexibleTrial run_flexible_trial(const FlexibleMachineConfig& cfg, const Reference& ref,
+                                 const std::vector<double>& f_n) {
+  return run_flexible_trial(cfg, ref, f_n, cfg.seed);
+}
+
+FlexibleTrial run_flexible_trial(const FlexibleMachineConfig& cfg, const Reference& ref,
+                                 const std::vector<double>& f_n, std::uint64_t seed) {
+  cfg.validate("machine");
+  const std::size_t n = ref.size();
+  require(n > 0, "reference (length)", 0.0, "must hold at least one sample");
+  require(ref.t_s.size() == n && ref.v_m_per_s.size() == n && ref.a_m_per_s2.size() == n, "reference (length)",
+          static_cast<double>(n), "t_s, r_m, v_m_per_s and a_m_per_s2 must have equal lengths");
+  require(std::fabs(ref.h_s - cfg.h_s) <= 1e-12 * cfg.h_s, "reference.h_s", ref.h_s,
+          "must equal machine.h_s = " + format_value(cfg.h_s));
+  require(f_n.size() == n, "f (length)", static_cast<double>(f_n.size()),
+          "must equal the reference length " + std::to_string(n));
+  require_finite_signal("f", f_n);
+  require_finite_signal("reference.r_m", ref.r_m);
+
+  FlexibleTrial tr;
+  tr.h_s = cfg.h_s;
+  tr.t_s = ref.t_s;
+  tr.r_m = ref.r_m;
+  tr.v_ref_m_per_s = ref.v_m_per_s;
+  tr.a_ref_m_per_s2 = ref.a_m_per_s2;
+  tr.f_n = f_n;
+  for (std::vector<double>* v : {&tr.u_n, &tr.y_m, &tr.y_true_m, &tr.z_true_m, &tr.acc_m_per_s2,
+                                 &tr.acc_true_m_per_s2, &tr.ey_m, &tr.ez_true_m})
+    v->resize(n);
+
+  OdeTable ode(cfg.table, cfg.h_s);
+  Pid pid(cfg.pid, cfg.h_s);
+  Rng rng_enc(derive_seed(seed, 1)), rng_acc(derive_seed(seed, 2));
+  const FlexibleSensorParams& s = cfg.sensors;
+  for (std::size_t k = 0; k < n; ++k) {
+    const double y_true = ode.table_position_m();
+    const double z_true = ode.poi_position_m();
+    const double a_true = k == 0 ? 0.0 : ode.poi_acceleration_m_per_s2();
+    // Both streams are drawn every sample, so a zero sigma does not shift the other's numbers.
+    double y = y_true + s.sigma_encoder_m * rng_enc.normal();
+    if (s.encoder_resolution_m > 0.0) y = s.encoder_resolution_m * std::round(y / s.encoder_resolution_m);
+    const double a = a_true + s.sigma_accelerometer_m_per_s2 * rng_acc.normal();
+    const double u = pid.update(y - ref.r_m[k]) + f_n[k];
+    tr.u_n[k] = u;
+    tr.y_m[k] = y;
+    tr.y_true_m[k] = y_true;
+    tr.z_true_m[k] = z_true;
+    tr.acc_m_per_s2[k] = a;
+    tr.acc_true_m_per_s2[k] = a_true;
+    tr.ey_m[k] = ref.r_m[k] - y;
+    tr.ez_true_m[k] = ref.r_m[k] - z_true;
+    ode.step(u);
+  }
+  return tr;
+}
+
+// ---------------------------------------------------------------------------
+// FRF experiment
+
+FlexibleFrfMeasurement measure_flexible_frf(const FlexibleMachineConfig& cfg, const MultisineParams& msp) {
+  cfg.validate("machine");
+  msp.validate("identification");
+  require(std::fabs(msp.sample_period_s - cfg.h_s) <= 1e-12 * cfg.h_s, "identification.sample_period_s",
+          msp.sample_period_s, "must equal machine.h_s = " + format_value(cfg.h_s));
+  FlexibleFrfMeasurement m;
+  m.h_s = cfg.h_s;
+  m.excitation = design_multisine(msp);
+  const std::vector<double> d = m.excitation.signal();
+  Reference ref;
+  ref.h_s = cfg.h_s;
+  ref.t_s.resize(d.size());
+  for (std::size_t k = 0; k < d.size(); ++k) ref.t_s[k] = static_cast<double>(k) * cfg.h_s;
+  ref.r_m.assign(d.size(), 0.0);
+  ref.v_m_per_s.assign(d.size(), 0.0);
+  ref.a_m_per_s2.assign(d.size(), 0.0);
+  ref.j_m_per_s3.assign(d.size(), 0.0);
+  const FlexibleTrial tr = run_flexible_trial(cfg, ref, d);
+  m.encoder = estimate_frf(m.excitation, tr.u_n, tr.y_m, "encoder");
+  m.accelerometer = estimate_frf(m.excitation, tr.u_n, tr.acc_m_per_s2, "accelerometer");
+  m.poi = accelerometer_to_position(m.accelerometer, cfg.h_s);
+  m.poi_true = estimate_frf(m.excitation, tr.u_n, tr.z_true_m, "poi_true");
+  return m;
+}
+
+// ---------------------------------------------------------------------------
+// Config files
+
+namespace {
+
+//! One mapping of a file: typed reads by key with unit scale and range, and a
+//! check that no key was left unread (the house way of src/core/scenario.cpp).
+class Section {
+ public:
+  Section(const YAML::Node& node, std::string path) : node_(node), path_(std::move(path)) {
+    if (node_ && !node_.IsNull() && !node_.IsMap())
+      throw ConfigError((path_.empty() ? std::string("<top level>") : path_) + ": must be a mapping of key: value");
+  }
+
+  std::string key_path(const std::string& key) const { return path_.empty() ? key : path_ + "." + key; }
+  bool has(const std::string& key) const { return node_ && node_.IsMap() && node_[key]; }
+  static bool present(const YAML::Node& v) { return v.IsDefined() && !v.IsNull(); }
+
+  YAML::Node get(const std::string& key) {
+    used_.insert(key);
+    return has(key) ? node_[key] : YAML::Node();
+  }
+
+  //! A number in file units, returned times `scale`; range in file units.
+  double number(const std::string& key, double default_si, double scale, double lo, double hi) {
+    const YAML::Node v = get(key);
+    if (!present(v)) return default_si;
+    const double x = as_number(v, key_path(key), lo, hi);
+    return x * scale;
+  }
+
+  //! A required number (no default).
+  double required_number(const std::string& key, double scale, double lo, double hi) {
+    const YAML::Node v = get(key);
+    if (!present(v)) throw ConfigError(key_path(key) + ": missing (a number in [" + format_value(lo) + ", " +
+                                       format_value(hi) + "])");
+    return as_number(v, key_path(key), lo, hi) * scale;
+  }
+
+  double integer(const std::string& key, double def, double lo, double hi) {
+    const double x = number(key, def, 1.0, lo, hi);
+    require(x == std::floor(x), key_path(key), x, "must be a whole number");
+    return x;
+  }
+
+  std::string text(const std::string& key, const std::string& def) {
+    const YAML::Node v = get(key);
+    if (!present(v)) return def;
+    if (!v.IsScalar()) throw ConfigError(key_path(key) + ": must be a string");
+    return v.as<std::string>();
+  }
+
+  std::vector<double> numbers(const std::string& key, bool required, double lo, double hi, std::size_t min_len,
+                              std::size_t max_len) {
+    const YAML::Node v = get(key);
+    if (!present(v)) {
+      if (required) throw ConfigError(key_path(key) + ": missing (a list of numbers)");
+      return {};
+    }
+    if (!v.IsSequence()) throw ConfigError(key_path(key) + ": must be a list of numbers");
+    require(v.size() >= min_len && v.size() <= max_len, key_path(key) + " (length)", static_cast<double>(v.size()),
+            "must have between " + std::to_string(min_len) + " and " + std::to_string(max_len) + " entries");
+    std::vector<double> out;
+    for (std::size_t i = 0; i < v.size(); ++i)
+      out.push_back(as_number(v[i], key_path(key) + "[" + std::to_string(i) + "]", lo, hi));
+    return out;
+  }
+
+  void finish() const {
+    if (!node_ || !node_.IsMap()) return;
+    for (const auto& kv : node_) {
+      const std::string k = kv.first.as<std::string>();
+      if (!used_.count(k)) {
+        std::string accepted;
+        for (const auto& u : used_) accepted += (accepted.empty() ? "" : ", ") + u;
+        throw ConfigError("unknown key '" + key_path(k) + "' (accepted here: " + accepted + ")");
+      }
+    }
+  }
+
+ private:
+  static std::string scalar_text(const YAML::Node& v) {
+    if (v.IsScalar()) return v.Scalar();
+    std::ostringstream os;
+    os << v;
+    return os.str();
+  }
+
+  static double as_number(const YAML::Node& v, const std::string& kp, double lo, double hi) {
+    double x;
+    try {
+      x = v.as<double>();
+    } catch (const YAML::Exception&) {
+      throw ConfigError(kp + " = '" + scalar_text(v) + "': must be a number in [" + format_value(lo) + ", " +
+                        format_value(hi) + "]");
+    }
+    require(std::isfinite(x) && x >= lo && x <= hi, kp, x,
+            "must lie in [" + format_value(lo) + ", " + format_value(hi) + "]");
+    return x;
+  }
+
+  YAML::Node node_;
+  std::string path_;
+  std::set<std::string> used_;
+};
+
+YAML::Node load_yaml(const std::string& text, const std::string& source) {
+  try {
+    return YAML::Load(text);
+  } catch (const YAML::Exception& e) {
+    throw ConfigError(source + ": not valid YAML: " + e.what());
+  }
+}
+
+std::string read_file(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error("cannot read '" + path + "'");
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+ReferenceTask parse_task(const YAML::Node& node, const std::string& path, const ReferenceTask& def) {
+  Section s(node, path);
+  if (!Section::present(node)) return def;
+  ReferenceTask t;
+  t.name = s.text("name", def.name);
+  t.start_m = s.number("start_mm", def.start_m, 1e-3, -1e4, 1e4);
+  t.lead_in_s = s.number("lead_in_ms", def.lead_in_s, 1e-3, 0.0, 1e7);
+  const YAML::Node moves = s.get("moves");
+  if (!Section::present(moves) || !moves.IsSequence() || moves.size() == 0)
+    throw ConfigError(s.key_path("moves") +
+                      ": must be a non-empty list of {distance_mm, v_max_m_per_s, a_max_m_per_s2, j_max_m_per_s3, "
+                      "dwell_ms}");
+  for (std::size_t i = 0; i < moves.size(); ++i) {
+    Section m(moves[i], s.key_path("moves") + "[" + std::to_string(i) + "]");
+    MoveSegment mv;
+    mv.distance_m = m.required_number("distance_mm", 1e-3, -1e4, 1e4);
+    mv.v_max_m_per_s = m.number("v_max_m_per_s", mv.v_max_m_per_s, 1.0, 1e-9, 1e3);
+    mv.a_max_m_per_s2 = m.number("a_max_m_per_s2", mv.a_max_m_per_s2, 1.0, 1e-9, 1e5);
+    mv.j_max_m_per_s3 = m.number("j_max_m_per_s3", mv.j_max_m_per_s3, 1.0, 1e-9, 1e9);
+    mv.dwell_s = m.number("dwell_ms", mv.dwell_s, 1e-3, 0.0, 1e7);
+    m.finish();
+    t.moves.push_back(mv);
+  }
+  s.finish();
+  return t;
+}
+
+std::vector<DecadeError> parse_decades(const YAML::Node& node, const std::string& path) {
+  std::vector<DecadeError> out;
+  if (!Section::present(node)) return out;
+  if (!node.IsSequence()) throw ConfigError(path + ": must be a list of {f_lo_hz, f_hi_hz, lines, rms_rel, max_rel}");
+  for (std::size_t i = 0; i < node.size(); ++i) {
+    Section s(node[i], path + "[" + std::to_string(i) + "]");
+    DecadeError e;
+    e.f_lo_hz = s.required_number("f_lo_hz", 1.0, 0.0, 1e9);
+    e.f_hi_hz = s.required_number("f_hi_hz", 1.0, 0.0, 1e9);
+    e.lines = static_cast<std::size_t>(s.integer("lines", 0.0, 0.0, 1e9));
+    e.rms_rel = s.required_number("rms_rel", 1.0, 0.0, 1e12);
+    e.max_rel = s.required_number("max_rel", 1.0, 0.0, 1e12);
+    s.finish();
+    out.push_back(e);
+  }
+  return out;
+}
+
+std::string num(double x) { return format_value(x); }
+
+std::string list(const std::vector<double>& v) {
+  std::string s = "[";
+  for (std::size_t i = 0; i < v.size(); ++i) s += (i ? ", " : "") + num(v[i]);
+  return s + "]";
+}
+
+}  // namespace
+
+void FlexibleSetup::validate() const {
+  machine.validate("machine");
+  task.validate("tasks.default");
+  second_task.validate("tasks.second");
+  identification.validate("identification");
+  require(std::fabs(identification.sample_period_s - machine.h_s) <= 1e-12 * machine.h_s,
+          "identification.sample_period_s", identification.sample_period_s,
+          "must equal machine.h_s = " + format_value(machine.h_s));
+}
+
+FlexibleSetup parse_flexible_setup(const std::string& yaml_text, const std::string& source) {
+  const YAML::Node root = load_yaml(yaml_text, source);
+  FlexibleSetup st;
+  st.source = source;
+  FlexibleMachineConfig& mc = st.machine;
+  Section top(root, "");
+  mc.seed = static_cast<std::uint64_t>(top.integer("seed", 1.0, 0.0, 9.007199254740992e15));
+  mc.h_s = top.number("h_ms", mc.h_s, 1e-3, 1e-4, 100.0);
+
+  Section tb(top.get("table"), "table");
+  TableParams& t = mc.table;
+  t.table.mass_kg = tb.number("mass_kg", t.table.mass_kg, 1.0, 1e-3, 1e4);
+  t.table.damping_n_s_per_m = tb.number("damping_n_s_per_m", t.table.damping_n_s_per_m, 1.0, 0.0, 1e6);
+  t.coulomb_friction_n = tb.number("coulomb_friction_n", t.coulomb_friction_n, 1.0, 0.0, 1e4);
+  t.poi_mass_kg = tb.number("poi_mass_kg", t.poi_mass_kg, 1.0, 1e-4, 1e4);
+  t.poi_stiffness_n_per_m = tb.number("poi_stiffness_n_per_m", t.poi_stiffness_n_per_m, 1.0, 1e-3, 1e12);
+  t.poi_damping_n_s_per_m = tb.number("poi_damping_n_s_per_m", t.poi_damping_n_s_per_m, 1.0, 0.0, 1e9);
+  t.substeps = static_cast<int>(tb.integer("substeps", t.substeps, 1.0, 1000.0));
+  tb.finish();
+
+  Section ct(top.get("controller"), "controller");
+  PidGains& g = mc.pid;
+  g.kp_n_per_m = ct.number("kp_n_per_m", g.kp_n_per_m, 1.0, 0.0, 1e12);
+  g.ki_n_per_m_s = ct.number("ki_n_per_m_s", g.ki_n_per_m_s, 1.0, 0.0, 1e15);
+  g.kd_n_s_per_m = ct.number("kd_n_s_per_m", g.kd_n_s_per_m, 1.0, 0.0, 1e9);
+  g.derivative_tau_s = ct.number("derivative_tau_ms", g.derivative_tau_s, 1e-3, 0.0, 1e6);
+  g.integral_limit_n = ct.number("integral_limit_n", g.integral_limit_n, 1.0, 1e-9, 1e12);
+  g.output_min_n = ct.number("output_min_n", g.output_min_n, 1.0, -1e12, 1e12);
+  g.output_max_n = ct.number("output_max_n", g.output_max_n, 1.0, -1e12, 1e12);
+  ct.finish();
+  require(g.output_min_n < g.output_max_n, "controller.output_max_n", g.output_max_n,
+          "must be > controller.output_min_n = " + format_value(g.output_min_n));
+
+  Section sn(top.get("sensors"), "sensors");
+  FlexibleSensorParams& s = mc.sensors;
+  s.sigma_encoder_m = sn.number("sigma_encoder_nm", s.sigma_encoder_m, 1e-9, 0.0, 1e6);
+  s.encoder_resolution_m = sn.number("encoder_resolution_nm", s.encoder_resolution_m, 1e-9, 0.0, 1e6);
+  s.sigma_accelerometer_m_per_s2 =
+      sn.number("sigma_accelerometer_m_per_s2", s.sigma_accelerometer_m_per_s2, 1.0, 0.0, 1e4);
+  sn.finish();
+
+  Section tk(top.get("tasks"), "tasks");
+  st.task = parse_task(tk.get("default"), "tasks.default", st.task);
+  st.second_task = parse_task(tk.get("second"), "tasks.second", st.second_task);
+  tk.finish();
+
+  Section id(top.get("identification"), "identification");
+  MultisineParams& m = st.identification;
+  m.sample_period_s = mc.h_s;
+  m.period_samples = static_cast<int>(id.integer("period_samples", m.period_samples, 16.0, 1e7));
+  m.f_min_hz = id.number("f_min_hz", m.f_min_hz, 1.0, 1e-6, 1e6);
+  m.f_max_hz = id.number("f_max_hz", m.f_max_hz, 1.0, 1e-6, 1e6);
+  m.lines_per_decade = id.number("lines_per_decade", m.lines_per_decade, 1.0, 0.0, 1e6);
+  m.rms_n = id.number("rms_n", m.rms_n, 1.0, 1e-9, 1e6);
+  m.seed = static_cast<std::uint64_t>(id.integer("seed", static_cast<double>(m.seed), 0.0, 9.007199254740992e15));
+  m.transient_periods = static_cast<int>(id.integer("transient_periods", m.transient_periods, 0.0, 1000.0));
+  m.periods = static_cast<int>(id.integer("periods", m.periods, 1.0, 10000.0));
+  id.finish();
+
+  top.finish();
+  // Cross-key rules with the file's key names.
+  require(m.f_max_hz < 0.5 / mc.h_s, "identification.f_max_hz", m.f_max_hz,
+          "must be < the Nyquist frequency 1 / (2 h) = " + format_value(0.5 / mc.h_s) + " Hz");
+  require(m.f_min_hz >= m.resolution_hz() * (1.0 - 1e-12), "identification.f_min_hz", m.f_min_hz,
+          "must be >= the resolution 1 / (period_samples h) = " + format_value(m.resolution_hz()) + " Hz");
+  require(m.f_max_hz >= m.f_min_hz, "identification.f_max_hz", m.f_max_hz,
+          "must be >= identification.f_min_hz = " + format_value(m.f_min_hz));
+  st.validate();
+  return st;
+}
+
+FlexibleSetup load_flexible_setup(const std::string& path) {
+  return parse_flexible_setup(read_file(path), path);
+}
+
+std::string flexible_models_yaml(const FlexibleModels& m, const std::vector<std::string>& header_comment) {
+  std::ostringstream o;
+  for (const std::string& line : header_comment) o << (line.empty() ? "#" : "# " + line) << "\n";
+  const TwoMassParams& p = m.continuous;
+  const ContinuousTf gy = p.encoder_tf(), gz = p.poi_tf();
+  o << "models:\n";
+  o << "  h_s: " << num(m.h_s) << "\n";
+  o << "  # P^y: force [N] -> encoder position [m]; b(z^-1) / a(z^-1), ascending powers of z^-1\n";
+  o << "  encoder:\n";
+  o << "    num: " << list(m.encoder.b) << "\n";
+  o << "    den: " << list(m.encoder.a) << "\n";
+  o << "  # P^z: force [N] -> point-of-interest position [m]; b(z^-1) / a(z^-1)\n";
+  o << "  poi:\n";
+  o << "    num: " << list(m.poi.b) << "\n";
+  o << "    den: " << list(m.poi.a) << "\n";
+  o << "  # Fitted two-mass model; the discrete models are its exact ZOH discretisation at h_s\n";
+  o << "  continuous:\n";
+  o << "    table_mass_kg: " << num(p.table_mass_kg) << "\n";
+  o << "    table_damping_n_s_per_m: " << num(p.table_damping_n_s_per_m) << "\n";
+  o << "    poi_mass_kg: " << num(p.poi_mass_kg) << "\n";
+  o << "    poi_stiffness_n_per_m: " << num(p.poi_stiffness_n_per_m) << "\n";
+  o << "    poi_damping_n_s_per_m: " << num(p.poi_damping_n_s_per_m) << "\n";
+  o << "    total_mass_kg: " << num(p.total_mass_kg()) << "  # informational\n";
+  o << "    resonance_hz: " << num(p.resonance_hz()) << "  # informational\n";
+  o << "    antiresonance_hz: " << num(p.antiresonance_hz()) << "  # informational\n";
+  o << "    damping_ratio: " << num(p.damping_ratio()) << "  # informational\n";
+  o << "    # num(s) / den(s), descending powers of s (informational)\n";
+  o << "    encoder: {num_s: " << list(gy.num) << ", den_s: " << list(gy.den) << "}\n";
+  o << "    poi: {num_s: " << list(gz.num) << ", den_s: " << list(gz.den) << "}\n";
+  auto decades = [&o](const char* key, const std::vector<DecadeError>& v) {
+    o << "  " << key << ":\n";
+    if (v.empty()) o << "    []\n";
+    for (const DecadeError& e : v)
+      o << "    - {f_lo_hz: " << num(e.f_lo_hz) << ", f_hi_hz: " << num(e.f_hi_hz) << ", lines: " << e.lines
+        << ", rms_rel: " << num(e.rms_rel) << ", max_rel: " << num(e.max_rel) << "}\n";
+  };
+  o << "# Relative fit error |model / measured - 1| per decade: encoder vs Y/U, poi vs the accelerometer's A/U\n";
+  o << "fit:\n";
+  decades("encoder", m.encoder_fit_error);
+  decades("poi_accelerometer", m.poi_fit_error);
+  return o.str();
+}
+
+FlexibleModels parse_flexible_models(const std::string& yaml_text, const std::string& source) {
+  const YAML::Node root = load_yaml(yaml_text, source);
+  FlexibleModels m;
+  m.source = source;
+  Section top(root, "");
+  const YAML::Node models = top.get("models");
+  if (!Section::present(models)) throw ConfigError("models: missing (h_s, encoder, poi, continuous)");
+  Section ms(models, "models");
+  m.h_s = ms.required_number("h_s", 1.0, 1e-9, 10.0);
+  auto tf = [&ms](const std::string& key) {
+    const YAML::Node n = ms.get(key);
+    if (!Section::present(n)) throw ConfigError(ms.key_path(key) + ": missing ({num: [...], den: [...]})");
+    Section s(n, ms.key_path(key));
+    TransferFunction t;
+    t.b = s.numbers("num", true, -1e300, 1e300, 1, 100);
+    t.a = s.numbers("den", true, -1e300, 1e300, 1, 100);
+    s.finish();
+    require(t.a[0] != 0.0, s.key_path("den[0]"), t.a[0], "must be != 0");
+    return t;
+  };
+  m.encoder = tf("encoder");
+  m.poi = tf("poi");
+  const YAML::Node cont = ms.get("continuous");
+  if (!Section::present(cont)) throw ConfigError("models.continuous: missing (the fitted physical parameters)");
+  Section cs(cont, "models.continuous");
+  TwoMassParams& p = m.continuous;
+  p.table_mass_kg = cs.required_number("table_mass_kg", 1.0, 1e-9, 1e9);
+  p.table_damping_n_s_per_m = cs.required_number("table_damping_n_s_per_m", 1.0, 0.0, 1e12);
+  p.poi_mass_kg = cs.required_number("poi_mass_kg", 1.0, 1e-9, 1e9);
+  p.poi_stiffness_n_per_m = cs.required_number("poi_stiffness_n_per_m", 1.0, 1e-9, 1e15);
+  p.poi_damping_n_s_per_m = cs.required_number("poi_damping_n_s_per_m", 1.0, 0.0, 1e12);
+  // Informational keys: accepted, recomputed from the parameters when needed.
+  for (const char* key : {"total_mass_kg", "resonance_hz", "antiresonance_hz", "damping_ratio", "encoder", "poi"})
+    cs.get(key);
+  cs.finish();
+  ms.finish();
+  const YAML::Node fit = top.get("fit");
+  if (Section::present(fit)) {
+    Section fs(fit, "fit");
+    m.encoder_fit_error = parse_decades(fs.get("encoder"), "fit.encoder");
+    m.poi_fit_error = parse_decades(fs.get("poi_accelerometer"), "fit.poi_accelerometer");
+    fs.finish();
+  }
+  top.finish();
+  p.validate("models.continuous");
+  return m;
+}
+
+FlexibleModels load_flexible_models(const std::string& path) {
+  return parse_flexible_models(read_file(path), path);
+}
+
+}  // namespace poi_motion
