@@ -196,6 +196,30 @@ FlexibleTrial run_flexible_trial(const FlexibleMachineConfig& cfg, const Referen
   return run_flexible_trial(cfg, ref, f_n, cfg.seed);
 }
 
+FlexibleMachine::FlexibleMachine(const FlexibleMachineConfig& cfg, std::uint64_t seed)
+    : sensors_((cfg.validate("machine"), cfg.sensors)),
+      ode_(cfg.table, cfg.h_s),
+      rng_enc_(derive_seed(seed, 1)),
+      rng_acc_(derive_seed(seed, 2)) {}
+
+FlexibleSample FlexibleMachine::measure() {
+  FlexibleSample m;
+  m.y_true_m = ode_.table_position_m();
+  m.z_true_m = ode_.poi_position_m();
+  m.acc_true_m_per_s2 = k_ == 0 ? 0.0 : ode_.poi_acceleration_m_per_s2();
+  // Both streams are drawn every sample, so a zero sigma does not shift the other's numbers.
+  m.y_m = m.y_true_m + sensors_.sigma_encoder_m * rng_enc_.normal();
+  if (sensors_.encoder_resolution_m > 0.0)
+    m.y_m = sensors_.encoder_resolution_m * std::round(m.y_m / sensors_.encoder_resolution_m);
+  m.acc_m_per_s2 = m.acc_true_m_per_s2 + sensors_.sigma_accelerometer_m_per_s2 * rng_acc_.normal();
+  return m;
+}
+
+void FlexibleMachine::apply(double u_n) {
+  ode_.step(u_n);
+  ++k_;
+}
+
 FlexibleTrial run_flexible_trial(const FlexibleMachineConfig& cfg, const Reference& ref,
                                  const std::vector<double>& f_n, std::uint64_t seed) {
   cfg.validate("machine");
@@ -221,28 +245,20 @@ FlexibleTrial run_flexible_trial(const FlexibleMachineConfig& cfg, const Referen
                                  &tr.acc_true_m_per_s2, &tr.ey_m, &tr.ez_true_m})
     v->resize(n);
 
-  OdeTable ode(cfg.table, cfg.h_s);
+  FlexibleMachine machine(cfg, seed);
   Pid pid(cfg.pid, cfg.h_s);
-  Rng rng_enc(derive_seed(seed, 1)), rng_acc(derive_seed(seed, 2));
-  const FlexibleSensorParams& s = cfg.sensors;
   for (std::size_t k = 0; k < n; ++k) {
-    const double y_true = ode.table_position_m();
-    const double z_true = ode.poi_position_m();
-    const double a_true = k == 0 ? 0.0 : ode.poi_acceleration_m_per_s2();
-    // Both streams are drawn every sample, so a zero sigma does not shift the other's numbers.
-    double y = y_true + s.sigma_encoder_m * rng_enc.normal();
-    if (s.encoder_resolution_m > 0.0) y = s.encoder_resolution_m * std::round(y / s.encoder_resolution_m);
-    const double a = a_true + s.sigma_accelerometer_m_per_s2 * rng_acc.normal();
-    const double u = pid.update(y - ref.r_m[k]) + f_n[k];
+    const FlexibleSample m = machine.measure();
+    const double u = pid.update(m.y_m - ref.r_m[k]) + f_n[k];
     tr.u_n[k] = u;
-    tr.y_m[k] = y;
-    tr.y_true_m[k] = y_true;
-    tr.z_true_m[k] = z_true;
-    tr.acc_m_per_s2[k] = a;
-    tr.acc_true_m_per_s2[k] = a_true;
-    tr.ey_m[k] = ref.r_m[k] - y;
-    tr.ez_true_m[k] = ref.r_m[k] - z_true;
-    ode.step(u);
+    tr.y_m[k] = m.y_m;
+    tr.y_true_m[k] = m.y_true_m;
+    tr.z_true_m[k] = m.z_true_m;
+    tr.acc_m_per_s2[k] = m.acc_m_per_s2;
+    tr.acc_true_m_per_s2[k] = m.acc_true_m_per_s2;
+    tr.ey_m[k] = ref.r_m[k] - m.y_m;
+    tr.ez_true_m[k] = ref.r_m[k] - m.z_true_m;
+    machine.apply(u);
   }
   return tr;
 }

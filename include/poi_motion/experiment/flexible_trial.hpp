@@ -44,6 +44,7 @@
 #include "poi_motion/estimation/complementary_filter.hpp"
 #include "poi_motion/identification/frf.hpp"
 #include "poi_motion/sim/ode_table.hpp"
+#include "poi_motion/statistics.hpp"
 
 namespace poi_motion {
 
@@ -154,6 +155,36 @@ struct FlexibleTrial {
 
   //! Number of samples N.
   std::size_t size() const { return t_s.size(); }
+};
+
+//! What the machine shows at t = k h, before the force of sample k is applied.
+struct FlexibleSample {
+  double y_m = 0.0;               //!< measured encoder [m]
+  double acc_m_per_s2 = 0.0;      //!< measured POI acceleration [m/s^2]
+  double y_true_m = 0.0;          //!< true table position [m]
+  double z_true_m = 0.0;          //!< true POI position [m]
+  double acc_true_m_per_s2 = 0.0; //!< true POI acceleration, mean over the last period (0 at k = 0)
+};
+
+//! The plant side of a trial, one sample at a time: the ODE table and its
+//! sensors (the ROS simulator drives it tick by tick; run_flexible_trial
+//! wraps it with the PID, so both give the same numbers bit for bit).
+class FlexibleMachine {
+ public:
+  //! Not real-time safe: builds the ODE world.  Throws ConfigError.
+  FlexibleMachine(const FlexibleMachineConfig& cfg, std::uint64_t seed);
+  //! Samples the sensors at t = k h (draws both noise streams).  Call once
+  //! per sample, then apply().
+  FlexibleSample measure();
+  //! Holds force u [N] over the period and advances to t = (k+1) h.
+  void apply(double u_n);
+  std::size_t samples_done() const { return k_; }
+
+ private:
+  FlexibleSensorParams sensors_;
+  OdeTable ode_;
+  Rng rng_enc_, rng_acc_;
+  std::size_t k_ = 0;
 };
 
 //! Runs one trial with feedforward f (f.size() == ref.size()) and the noise
