@@ -187,6 +187,10 @@ class FlexibleMachine {
   std::size_t k_ = 0;
 };
 
+//! Noise seed of learning trial j (0-based) of a run with seed `seed`: every
+//! trial has its own sensor noise, the same in poi_learn and through ROS.
+std::uint64_t flexible_trial_seed(std::uint64_t seed, std::size_t trial);
+
 //! Runs one trial with feedforward f (f.size() == ref.size()) and the noise
 //! seed cfg.seed.  Throws ConfigError on a bad config, mismatched lengths or a
 //! non-finite feedforward.
@@ -236,6 +240,9 @@ struct FlexibleSetup {
 FlexibleSetup parse_flexible_setup(const std::string& yaml_text, const std::string& source = "<string>");
 //! Reads and parses a file.  Throws ConfigError (content) or std::runtime_error (unreadable).
 FlexibleSetup load_flexible_setup(const std::string& path);
+//! The setup's task named "default" or "second"; throws ConfigError naming `key`.
+const ReferenceTask& select_task(const FlexibleSetup& setup, const std::string& name,
+                                 const std::string& key = "task");
 
 //! The fitted models file config/flexible_models.yaml (written by poi_identify).
 struct FlexibleModels {
