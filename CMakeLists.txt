@@ -196,3 +196,4 @@ endif()
 # core sources with target_sources and its tests / benchmarks.
 include(cmake/learning.cmake)
 include(cmake/identification.cmake)
+include(cmake/poi_learn.cmake)

@@ -1,0 +1,176 @@
+// Learning the point-of-interest feedforward on the flexible machine (seed
+// 001): the config files, the fused estimate, and the seed's Fig. 7
+// comparison with the targets of issue 5.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "poi_motion/experiment/flexible_trial.hpp"
+#include "poi_motion/learning/poi_learning.hpp"
+#include "poi_motion/validation.hpp"
+
+namespace poi_motion {
+namespace {
+
+const std::string kConfig = std::string(POI_MOTION_SOURCE_DIR) + "/config/";
+
+double norm2(const std::vector<double>& x) {
+  double s = 0.0;
+  for (double v : x) s += v * v;
+  return std::sqrt(s);
+}
+
+std::vector<double> minus(const std::vector<double>& a, const std::vector<double>& b) {
+  std::vector<double> d(a.size());
+  for (std::size_t k = 0; k < a.size(); ++k) d[k] = a[k] - b[k];
+  return d;
+}
+
+std::string config_error(const std::string& yaml) {
+  try {
+    parse_learning_config(yaml, "test.yaml");
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  ADD_FAILURE() << "no ConfigError for:\n" << yaml;
+  return "";
+}
+
+struct Fixture {
+  FlexibleSetup setup = load_flexible_setup(kConfig + "flexible_machine.yaml");
+  FlexibleModels models = load_flexible_models(kConfig + "flexible_models.yaml");
+  LearningConfig cfg = load_learning_config(kConfig + "flexible_learning.yaml", setup.machine.h_s);
+  Reference ref = generate_reference(setup.task, setup.machine.h_s);
+};
+
+//! J trials of learning; returns the true POI error 2-norm of each trial.
+std::vector<double> learn(const Fixture& fx, const PoiLearner& learner, const Reference& ref, int trials,
+                          FeedforwardParameters* p) {
+  std::vector<double> out;
+  for (int j = 0; j < trials; ++j) {
+    const FlexibleTrial tr = run_flexible_trial(fx.setup.machine, ref, learner.feedforward(*p, ref),
+                                                flexible_trial_seed(fx.setup.machine.seed, static_cast<std::size_t>(j)));
+    out.push_back(norm2(tr.ez_true_m));
+    if (j + 1 < trials) *p = learner.update(signals_of(tr), *p).next;
+  }
+  return out;
+}
+
+TEST(LearningConfig, ShippedFilesParse) {
+  const LearningConfig n5 = load_learning_config(kConfig + "flexible_learning.yaml");
+  EXPECT_EQ(n5.basis.n_theta(), 5u);
+  EXPECT_EQ(n5.basis.xi_a, RationalBasis::seed_section_4_3().xi_a);
+  EXPECT_EQ(n5.basis.xi_b, RationalBasis::seed_section_4_3().xi_b);
+  EXPECT_EQ(n5.signal, LearningSignal::kFused);
+  const LearningConfig n9 = load_learning_config(kConfig + "flexible_learning_n9.yaml");
+  EXPECT_EQ(n9.basis.n_theta(), 9u);
+  EXPECT_EQ(n9.basis.xi_a, RationalBasis::seed_section_5_2().xi_a);
+  EXPECT_EQ(n9.basis.xi_b, RationalBasis::seed_section_5_2().xi_b);
+  EXPECT_EQ(n9.k_max, 45);
+}
+
+TEST(LearningConfig, BadEntriesNameTheKey) {
+  EXPECT_NE(config_error("learning: {error: camera}").find("learning.error = 'camera'"), std::string::npos);
+  EXPECT_NE(config_error("learning: {method: dense}").find("learning.method = 'dense'"), std::string::npos);
+  EXPECT_NE(config_error("learning: {trials: 0}").find("learning.trials"), std::string::npos);
+  EXPECT_NE(config_error("learning: {k_max: -1}").find("learning.k_max"), std::string::npos);
+  EXPECT_NE(config_error("learning: {w_e_per_m2: -1}").find("learning.w_e_per_m2"), std::string::npos);
+  EXPECT_NE(config_error("learning: {basis: {xi_a: [[0], [1]], xi_b: [[1]]}}").find("learning.basis.xi_b (length)"),
+            std::string::npos);
+  EXPECT_NE(config_error("learning: {basis: {xi_a: [[0], [x]], xi_b: [[1], [0]]}}").find("learning.basis.xi_a[1][0]"),
+            std::string::npos);
+  EXPECT_NE(config_error("fusion: {crossover_hz: 5000}").find("fusion"), std::string::npos);
+  EXPECT_NE(config_error("fusion: {drift_removal: magic}").find("fusion.drift_removal = 'magic'"), std::string::npos);
+  EXPECT_NE(config_error("learning: {speed: 1}").find("unknown key 'learning.speed'"), std::string::npos);
+  EXPECT_NE(config_error("learning: {basis: {xi_a: [[0]], xi_b: [[2]]}}").find("learning"), std::string::npos);
+}
+
+TEST(PoiLearning, FusedEstimateSeesThePointOfInterest) {
+  Fixture fx;
+  const PoiLearner learner(fx.setup, fx.models, fx.cfg);
+  const FlexibleTrial tr =
+      run_flexible_trial(fx.setup.machine, fx.ref, learner.feedforward(learner.initial(), fx.ref), 1);
+  const std::vector<double> z_hat = learner.fused_poi(tr.y_m, tr.acc_m_per_s2);
+  const double fused = norm2(minus(z_hat, tr.z_true_m));
+  const double encoder = norm2(minus(tr.y_m, tr.z_true_m));
+  // Without the half-sample alignment of the period-mean accelerometer.
+  const double unaligned = norm2(minus(ComplementaryFilter(fx.cfg.fusion).estimate(tr.y_m, tr.acc_m_per_s2).z_hat_m,
+                                       tr.z_true_m));
+  std::printf("[ measured ] ||z^ - z||_2 %.1f um (RMS %.3f um); encoder ||y - z||_2 %.1f um; without the "
+              "accelerometer alignment %.1f um\n",
+              fused * 1e6, fused / std::sqrt(static_cast<double>(tr.size())) * 1e6, encoder * 1e6, unaligned * 1e6);
+  EXPECT_LT(fused, encoder / 5.0);
+  EXPECT_LT(fused, unaligned / 1.5);
+}
+
+TEST(PoiLearning, ErrorSignalIsTheChosenOne) {
+  Fixture fx;
+  const FlexibleTrial tr = run_flexible_trial(fx.setup.machine, fx.ref, std::vector<double>(fx.ref.size(), 0.0), 3);
+  for (LearningSignal s : {LearningSignal::kEncoder, LearningSignal::kFused, LearningSignal::kTrue}) {
+    LearningConfig c = fx.cfg;
+    c.signal = s;
+    const PoiLearner learner(fx.setup, fx.models, c);
+    const std::vector<double> z_hat = learner.fused_poi(tr.y_m, tr.acc_m_per_s2);
+    const std::vector<double> e = learner.error_signal(signals_of(tr), z_hat);
+    const std::vector<double>& z = s == LearningSignal::kEncoder ? tr.y_m : s == LearningSignal::kFused ? z_hat : tr.z_true_m;
+    for (std::size_t k = 0; k < e.size(); k += 97) EXPECT_EQ(e[k], tr.r_m[k] - z[k]) << to_string(s) << " k " << k;
+  }
+  // On a real machine there is no z: asking for it is an error, not a zero.
+  LearningConfig c = fx.cfg;
+  c.signal = LearningSignal::kTrue;
+  const PoiLearner learner(fx.setup, fx.models, c);
+  TrialSignals t = signals_of(tr);
+  t.z_true_m = nullptr;
+  EXPECT_THROW(learner.error_signal(t, tr.y_m), ConfigError);
+}
+
+// The seed's Fig. 7 and issue 5's targets: minimising the fused estimate
+// lowers the true POI error 2-norm >= 2.7x against minimising the encoder
+// error, and ends within 10 % of minimising the true error.
+TEST(PoiLearning, Fig7FusedBeatsEncoderAndNearsTheTrueOptimum) {
+  for (std::uint64_t seed : {1u, 3u, 5u}) {
+    Fixture fx;
+    fx.setup.machine.seed = seed;
+    const int trials = 4;
+    double last[3] = {0, 0, 0};
+    int i = 0;
+    for (LearningSignal s : {LearningSignal::kEncoder, LearningSignal::kFused, LearningSignal::kTrue}) {
+      LearningConfig c = fx.cfg;
+      c.signal = s;
+      const PoiLearner learner(fx.setup, fx.models, c);
+      FeedforwardParameters p = learner.initial();
+      const std::vector<double> e = learn(fx, learner, fx.ref, trials, &p);
+      std::printf("[ measured ] seed %llu, minimising %-7s: ||r - z||_2 per trial",
+                  static_cast<unsigned long long>(seed), to_string(s));
+      for (double v : e) std::printf(" %.1f", v * 1e6);
+      std::printf(" um\n");
+      last[i++] = e.back();
+    }
+    std::printf("[ measured ] seed %llu: encoder / fused = %.2f x (target >= 2.7); fused / true = %.3f (target "
+                "<= 1.10)\n",
+                static_cast<unsigned long long>(seed), last[0] / last[1], last[1] / last[2]);
+    EXPECT_GE(last[0] / last[1], 2.7) << "seed " << seed;
+    EXPECT_LE(last[1] / last[2], 1.10) << "seed " << seed;
+    EXPECT_GE(last[1] / last[2], 1.0 - 0.05) << "seed " << seed;  // the truth is the optimum, up to noise
+  }
+}
+
+TEST(PoiLearning, LearnedThetaCarriesToAnotherTask) {
+  Fixture fx;
+  const PoiLearner learner(fx.setup, fx.models, fx.cfg);
+  FeedforwardParameters p = learner.initial();
+  learn(fx, learner, fx.ref, 3, &p);
+  const Reference second = generate_reference(fx.setup.second_task, fx.setup.machine.h_s);
+  FeedforwardParameters rigid = learner.initial();
+  const double e_rigid = learn(fx, learner, second, 1, &rigid).back();
+  const double e_carried = learn(fx, learner, second, 1, &p).back();
+  std::printf("[ measured ] second task, no learning on it: rigid body %.1f um, theta from the default task %.1f um\n",
+              e_rigid * 1e6, e_carried * 1e6);
+  EXPECT_LT(e_carried, e_rigid / 3.0);
+}
+
+}  // namespace
+}  // namespace poi_motion
