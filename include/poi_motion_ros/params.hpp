@@ -7,6 +7,7 @@
 #include <string>
 
 #include "poi_motion/experiment/scenario.hpp"
+#include "poi_motion/validation.hpp"
 
 namespace poi_motion_ros {
 
@@ -17,5 +18,18 @@ namespace poi_motion_ros {
 //! Throws poi_motion::ConfigError (or std::runtime_error) whose message names
 //! the parameter or the file key, the value and the accepted range.
 poi_motion::Scenario load_scenario_from_params(const ros::NodeHandle& pnh, std::uint64_t* seed_out = nullptr);
+
+//! An optional private parameter of type T (fallback when absent); present
+//! with the wrong type throws poi_motion::ConfigError "<name>: must be <type>".
+template <class T>
+T optional_param(const ros::NodeHandle& pnh, const std::string& name, const T& fallback, const char* type) {
+  if (!pnh.hasParam(name)) return fallback;
+  T v{};
+  if (!pnh.getParam(name, v)) throw poi_motion::ConfigError(pnh.resolveName(name) + ": must be " + type);
+  return v;
+}
+
+//! A required string parameter; throws poi_motion::ConfigError naming it.
+std::string required_string_param(const ros::NodeHandle& pnh, const std::string& name, const char* what);
 
 }  // namespace poi_motion_ros

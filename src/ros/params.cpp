@@ -78,3 +78,15 @@ poi_motion::Scenario load_scenario_from_params(const ros::NodeHandle& pnh, std::
 }
 
 }  // namespace poi_motion_ros
+
+namespace poi_motion_ros {
+
+std::string required_string_param(const ros::NodeHandle& pnh, const std::string& name, const char* what) {
+  std::string v;
+  if (!pnh.getParam(name, v) || v.empty()) {
+    throw poi_motion::ConfigError(pnh.resolveName(name) + ": missing (" + what + ")");
+  }
+  return v;
+}
+
+}  // namespace poi_motion_ros

@@ -38,15 +38,6 @@ const char* const kWorldFrame = "world";
 const char* const kTableFrame = "table";
 const char* const kCameraFrame = "camera";
 
-//! An optional parameter of type T; present with the wrong type is an error.
-template <class T>
-T optional_param(const ros::NodeHandle& pnh, const std::string& name, const T& fallback, const char* type) {
-  if (!pnh.hasParam(name)) return fallback;
-  T v{};
-  if (!pnh.getParam(name, v)) throw ConfigError(pnh.resolveName(name) + ": must be " + type);
-  return v;
-}
-
 geometry_msgs::TransformStamped transform_x(const ros::Time& stamp, const char* parent, const std::string& child,
                                             double x_m) {
   geometry_msgs::TransformStamped t;
