@@ -28,6 +28,7 @@ namespace poi_motion {
 namespace {
 
 constexpr std::size_t kBlock = 256;
+constexpr double kFlushBelow = LtiFilter::kFlushBelow;
 
 using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 using RowMap = Eigen::Map<RowMat>;
@@ -67,6 +68,9 @@ class AllPoleBank {
         for (int c = 0; c < NC; ++c) acc[c] -= am * y[c * cap + n + k - m];
       }
       for (int c = 0; c < NC; ++c) {
+        // A decaying output (e.g. during a hold phase) would reach the denormal
+        // range, where arithmetic is ~100x slower: flush it (see lti.hpp).
+        if (acc[c] < T(kFlushBelow) && acc[c] > -T(kFlushBelow)) acc[c] = T(0);
         y[c * cap + n + k] = acc[c];
         out[c * stride + k] = static_cast<double>(acc[c]);
       }

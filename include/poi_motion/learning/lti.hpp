@@ -147,10 +147,17 @@ std::vector<double> time_advance_transpose(const std::vector<double>& y, std::si
 //! its adjoint G^T stay transposes of each other to ~1e-12, which CG and the
 //! normal equations of the ILC need.  (On targets where long double is
 //! double, the accuracy is that of double.)
+//! Outputs with |y| < kFlushBelow = 1e-150 are flushed to zero: a decaying
+//! response (a hold phase) would otherwise reach the denormal range, where
+//! arithmetic is ~100x slower (and so would the product of two such signals
+//! in an inner product, hence 1e-150 and not 1e-300); 1e-150 is far below any
+//! signal in SI units (the error of 5 nm noise is 5e-9 m).
 //! Construction validates and allocates; step(), filter(), filter_transpose()
 //! and reset() are real-time safe (no allocation, no lock, no exception).
 class LtiFilter {
  public:
+  static constexpr double kFlushBelow = 1e-150;
+
   LtiFilter() : LtiFilter(tf_gain(1.0)) {}
   //! Throws ConfigError (prefix "tf") on an invalid g.
   explicit LtiFilter(const TransferFunction& g);
@@ -166,6 +173,7 @@ class LtiFilter {
     for (std::size_t m = 1; m <= n_; ++m) acc += b_[m] * xh[-static_cast<std::ptrdiff_t>(m)];
     for (std::size_t m = n_; m >= 2; --m) acc -= a_[m] * yh[-static_cast<std::ptrdiff_t>(m)];
     if (n_ >= 1) acc -= a_[1] * yh[-1];
+    if (acc < kFlushBelow && acc > -kFlushBelow) acc = 0.0L;
     *yh = acc;
     ++pos_;
     return static_cast<double>(acc);

@@ -58,6 +58,7 @@ class NormOptimalIlc {
   //! Validates params (ConfigError, prefix "norm_optimal_ilc").
   explicit NormOptimalIlc(const NormOptimalIlcParams& params);
 
+  //! The validated parameters.
   const NormOptimalIlcParams& params() const { return p_; }
 
   //! M w = w_e G^T G w + (w_f + w_df) w, by filters.

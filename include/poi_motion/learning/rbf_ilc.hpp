@@ -235,6 +235,7 @@ enum class RbfIlcStatus {
   kStoppedUnstable,        //!< no halving of a step kept B stable: stopped at the last stable iterate
   kInitialUnstable,        //!< B(theta_j) not stable: nothing learned, theta_j returned
 };
+//! "ok", "converged", "stopped_rank_deficient", "stopped_unstable", "initial_unstable".
 const char* to_string(RbfIlcStatus s);
 
 //! One inner iteration k (Algorithm 1, lines 10-12).
@@ -268,7 +269,9 @@ class RbfIlc {
   //! Validates params (ConfigError, prefix "rbf_ilc").
   explicit RbfIlc(const RbfIlcParams& params);
 
+  //! The validated parameters.
   const RbfIlcParams& params() const { return p_; }
+  //! Number of rational-basis parameters n_theta.
   std::size_t n_theta() const { return n_theta_; }
   //! n_p = n_theta (+ 2 with learn_kv_ka).
   std::size_t n_parameters() const { return n_theta_ + (p_.learn_kv_ka ? 2 : 0); }
