@@ -3,6 +3,7 @@
 //
 //   poi_learn [--setup FILE] [--models FILE] [--learning FILE] [--trials J]
 //             [--signals encoder,fused,true] [--seed S] [--out DIR] [--quiet]
+//             [--sections 123]
 //
 // 1. RBF ILC minimising each error signal (the seed's Fig. 7): per trial the
 //    true point-of-interest error ||r - z||_2 and max |r - z|, the encoder
@@ -42,12 +43,13 @@ struct Options {
   long long seed = -1;
   std::string out;
   bool quiet = false;
+  std::string sections = "123";  //!< which of the three parts to run
 };
 
 [[noreturn]] void usage(const std::string& why) {
   std::fprintf(stderr,
                "poi_learn: %s\nusage: poi_learn [--setup FILE] [--models FILE] [--learning FILE] [--trials J]\n"
-               "                 [--signals encoder,fused,true] [--seed S] [--out DIR] [--quiet]\n",
+               "                 [--signals encoder,fused,true] [--seed S] [--out DIR] [--quiet] [--sections 123]\n",
                why.c_str());
   std::exit(2);
 }
@@ -163,6 +165,10 @@ int main(int argc, char** argv) {
       for (std::string t; std::getline(ss, t, ',');) o.signals.push_back(parse_learning_signal(t, "--signals"));
     } else if (a == "--out") {
       o.out = value();
+    } else if (a == "--sections") {
+      o.sections = value();
+      if (o.sections.find_first_not_of("123") != std::string::npos || o.sections.empty())
+        usage("--sections takes digits of 1 (Fig. 7), 2 (task flexibility), 3 (baselines)");
     } else if (a == "--quiet") {
       o.quiet = true;
     } else {
@@ -186,9 +192,11 @@ int main(int argc, char** argv) {
 
     std::vector<TrialRow> all;
     std::map<std::string, Run> runs;
-    // 1. Fig. 7: RBF ILC minimising each signal.
-    std::printf("\n1. RBF ILC minimising each error signal (seed 001, Fig. 7), default task\n");
+    const auto section = [&o](char c) { return o.sections.find(c) != std::string::npos; };
+    // 1. Fig. 7: RBF ILC minimising each signal (also needed by section 2).
+    if (section('1') || section('2')) std::printf("\n1. RBF ILC minimising each error signal (seed 001, Fig. 7), default task\n");
     for (LearningSignal s : o.signals) {
+      if (!section('1') && !(section('2') && s == LearningSignal::kFused)) continue;
       LearningConfig c = cfg;
       c.signal = s;
       const PoiLearner learner(setup, models, c);
@@ -200,6 +208,7 @@ int main(int argc, char** argv) {
     auto last = [&](const std::string& n) { return runs.at(n).rows.back(); };
     std::printf("\n  last trial, true point-of-interest error:\n");
     for (LearningSignal s : o.signals) {
+      if (!runs.count(std::string("rbf_") + to_string(s))) continue;
       const TrialRow r = last(std::string("rbf_") + to_string(s));
       std::printf("    minimising %-8s ||e^z||_2 %9.3f um  max|e^z| %8.3f um   (||e^y||_2 %8.3f um)\n", to_string(s),
                   r.ez_2norm * 1e6, r.ez_peak * 1e6, r.ey_2norm * 1e6);
@@ -216,7 +225,7 @@ int main(int argc, char** argv) {
     }
 
     // 2. Task flexibility.
-    if (runs.count("rbf_fused")) {
+    if (section('2') && runs.count("rbf_fused")) {
       std::printf("\n2. Task flexibility (fused): theta learned on the default task, run on the second task\n");
       LearningConfig c = cfg;
       c.signal = LearningSignal::kFused;
@@ -236,8 +245,9 @@ int main(int argc, char** argv) {
     }
 
     // 3. Baselines.
-    std::printf("\n3. Baselines on the default task, minimising the fused estimate\n");
+    if (section('3')) std::printf("\n3. Baselines on the default task, minimising the fused estimate\n");
     for (LearningMethod m : {LearningMethod::kPolynomial, LearningMethod::kNormOptimal}) {
+      if (!section('3')) break;
       LearningConfig c = cfg;
       c.method = m;
       c.signal = LearningSignal::kFused;

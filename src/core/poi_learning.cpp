@@ -10,6 +10,10 @@ namespace poi_motion {
 
 using detail::Section;
 
+namespace {
+constexpr int kNormOptimalIterations = 2000;
+}  // namespace
+
 const char* to_string(LearningSignal s) {
   switch (s) {
     case LearningSignal::kEncoder: return "encoder";
@@ -265,10 +269,15 @@ LearningUpdate PoiLearner::update(const TrialSignals& t, const FeedforwardParame
     p.w_e = cfg_.w_e;
     p.w_f = cfg_.w_f;
     p.w_df = cfg_.w_df;
+    // With w_f = 0 the N-dimensional problem is ill-posed (G has almost no
+    // gain near Nyquist): conjugate gradients from f_j, stopped after
+    // kNormOptimalIterations, regularise it (about 0.3 s per update here).
+    p.max_iterations = kNormOptimalIterations;
+    p.tolerance = 1e-8;
     const NormOptimalIlcResult r = NormOptimalIlc(p).update(*t.f_n, u.error_m);
     u.f_next_n = r.f_next;
     u.next = current;
-    u.status = r.converged ? "converged" : "not converged";
+    u.status = r.converged ? "converged" : "cg stopped at " + std::to_string(r.iterations);
     u.cost_final = r.cost;
     u.iterations = r.iterations;
     return u;
