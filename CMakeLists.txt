@@ -14,7 +14,8 @@ set(POI_ROS_COMPONENTS roscpp std_msgs sensor_msgs diagnostic_msgs rosgraph_msgs
     image_transport rosbag topic_tools)
 find_package(catkin REQUIRED COMPONENTS message_generation ${POI_ROS_COMPONENTS})
 add_message_files(FILES
-  EncoderSample.msg FrameInfo.msg VisionMeasurement.msg ForceCommand.msg StateEstimate.msg TrialSummary.msg)
+  EncoderSample.msg FrameInfo.msg VisionMeasurement.msg ForceCommand.msg StateEstimate.msg TrialSummary.msg
+  TrialSample.msg TrialData.msg FeedforwardParams.msg LearningSummary.msg)
 generate_messages(DEPENDENCIES std_msgs sensor_msgs)
 catkin_package(
   INCLUDE_DIRS include
@@ -71,6 +72,9 @@ add_library(poi_motion_ros
   src/ros/vision_ros.cpp
   src/ros/controller_ros.cpp
   src/ros/bag_recorder_ros.cpp
+  src/ros/wirebonder_sim_ros.cpp
+  src/ros/trial_controller_ros.cpp
+  src/ros/rbf_ilc_ros.cpp
   src/ros/nodelets.cpp
 )
 target_include_directories(poi_motion_ros PUBLIC
@@ -79,7 +83,7 @@ target_include_directories(poi_motion_ros PUBLIC
 target_link_libraries(poi_motion_ros PUBLIC poi_motion::core ${catkin_LIBRARIES})
 target_compile_options(poi_motion_ros PRIVATE ${POI_MOTION_WARNINGS})
 add_dependencies(poi_motion_ros ${PROJECT_NAME}_generate_messages_cpp)
-foreach(node table_sim vision controller bag_recorder)
+foreach(node table_sim vision controller bag_recorder wirebonder_sim trial_controller rbf_ilc)
   add_executable(${node}_node src/ros/${node}_node.cpp)
   target_link_libraries(${node}_node PRIVATE poi_motion_ros)
   target_compile_options(${node}_node PRIVATE ${POI_MOTION_WARNINGS})
@@ -91,7 +95,7 @@ install(TARGETS poi_motion_ros
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION})
 install(FILES nodelet_plugins.xml DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
 install(DIRECTORY launch/ DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION}/launch)
-install(PROGRAMS scripts/ros_report.py scripts/bench_ros_loop.py DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+install(PROGRAMS scripts/ros_report.py scripts/ros_learning_report.py scripts/bench_ros_loop.py DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 
 # Single-process closed-loop runner.
 add_executable(poi_run src/apps/poi_run.cpp)
@@ -163,6 +167,9 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
               DEPENDENCIES table_sim_node controller_node poi_motion_ros)
   add_rostest(test/vision_restart.test ARGS bin_dir:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}
               DEPENDENCIES poi_run table_sim_node vision_node controller_node poi_motion_ros)
+  add_rostest(test/learning.test ARGS bin_dir:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}
+              DEPENDENCIES poi_learn wirebonder_sim_node trial_controller_node rbf_ilc_node bag_recorder_node
+              poi_motion_ros)
   add_rostest(test/bad_param.test ARGS bin_dir:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}
               DEPENDENCIES table_sim_node vision_node controller_node)
 

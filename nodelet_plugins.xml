@@ -11,4 +11,13 @@
   <class name="poi_motion/BagRecorderNodelet" type="poi_motion_ros::BagRecorderNodelet" base_class_type="nodelet::Nodelet">
     <description>Records the run's topics into a bag; the simulator waits for it at tick 0 and before shutdown.</description>
   </class>
+  <class name="poi_motion/WirebonderSimNodelet" type="poi_motion_ros::WirebonderSimNodelet" base_class_type="nodelet::Nodelet">
+    <description>Flexible machine of seed 001 (ODE table + point of interest): learning trials in lock-step.</description>
+  </class>
+  <class name="poi_motion/TrialControllerNodelet" type="poi_motion_ros::TrialControllerNodelet" base_class_type="nodelet::Nodelet">
+    <description>PID on the encoder plus the rational feedforward of eq. 19; switches feedforward at trial boundaries.</description>
+  </class>
+  <class name="poi_motion/RbfIlcNodelet" type="poi_motion_ros::RbfIlcNodelet" base_class_type="nodelet::Nodelet">
+    <description>Offline RBF ILC between trials (seed 001, Algorithm 1): trial data in, theta for the next trial out.</description>
+  </class>
 </library>

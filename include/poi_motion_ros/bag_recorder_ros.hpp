@@ -12,7 +12,8 @@
 //             waits for it (its ~wait_for_recorder), so nothing is missed;
 //             recorder/closed (std_msgs/UInt64, latched: messages written) when
 //             the bag is closed: the simulator holds its shutdown for it.
-// Closing     after the last trial_summary (last = true) and ~quiet_s of wall
+// Closing     after the last ~close_after message (trial_summary, or learning_summary
+//             of a learning run: the one with last = true) and ~quiet_s of wall
 //             time without a message; or on destruction (Ctrl-C): a partial
 //             run still leaves a valid bag with everything received.
 // Parameters  ~bag (output path, required; its folder is created), ~topics

@@ -4,11 +4,13 @@
 #include <filesystem>
 #include <sstream>
 
+#include <poi_motion/LearningSummary.h>
 #include <poi_motion/TrialSummary.h>
 #include <std_msgs/Bool.h>
 #include <std_msgs/UInt64.h>
 
 #include "poi_motion/validation.hpp"
+#include "poi_motion_ros/params.hpp"
 
 namespace poi_motion_ros {
 
@@ -53,7 +55,7 @@ BagRecorderRos::BagRecorderRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh
   if (pnh_.hasParam("quiet_s") && !pnh_.getParam("quiet_s", quiet_s_))
     throw poi_motion::ConfigError(pnh_.resolveName("quiet_s") + ": must be a number");
   poi_motion::require_in_range(pnh_.resolveName("quiet_s"), quiet_s_, 0.0, 60.0);
-  summary_topic_ = nh_.resolveName("trial_summary");
+  summary_topic_ = nh_.resolveName(optional_param<std::string>(pnh_, "close_after", "trial_summary", "a topic name"));
 
   const std::filesystem::path folder = std::filesystem::path(path_).parent_path();
   if (!folder.empty()) std::filesystem::create_directories(folder);
@@ -96,8 +98,14 @@ void BagRecorderRos::on_message(const std::string& topic,
   ++counts_[topic];
   ++total_;
   last_message_ = ros::WallTime::now();
-  if (topic == summary_topic_ && ev.getConstMessage()->instantiate<poi_motion::TrialSummary>()->last)
-    run_over_ = true;
+  if (topic == summary_topic_) {
+    const topic_tools::ShapeShifter& m = *ev.getConstMessage();
+    if (m.getDataType() == ros::message_traits::datatype<poi_motion::TrialSummary>()) {
+      run_over_ = run_over_ || m.instantiate<poi_motion::TrialSummary>()->last;
+    } else if (m.getDataType() == ros::message_traits::datatype<poi_motion::LearningSummary>()) {
+      run_over_ = run_over_ || m.instantiate<poi_motion::LearningSummary>()->last;
+    }
+  }
 }
 
 void BagRecorderRos::on_poll(const ros::WallTimerEvent&) {

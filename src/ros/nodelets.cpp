@@ -8,6 +8,9 @@
 
 #include "poi_motion_ros/bag_recorder_ros.hpp"
 #include "poi_motion_ros/controller_ros.hpp"
+#include "poi_motion_ros/rbf_ilc_ros.hpp"
+#include "poi_motion_ros/trial_controller_ros.hpp"
+#include "poi_motion_ros/wirebonder_sim_ros.hpp"
 #include "poi_motion_ros/table_sim_ros.hpp"
 #include "poi_motion_ros/vision_ros.hpp"
 
@@ -40,6 +43,9 @@ class TableSimNodelet : public WrapperNodelet<TableSimRos> {};
 class VisionNodelet : public WrapperNodelet<VisionRos> {};
 class ControllerNodelet : public WrapperNodelet<ControllerRos> {};
 class BagRecorderNodelet : public WrapperNodelet<BagRecorderRos> {};
+class WirebonderSimNodelet : public WrapperNodelet<WirebonderSimRos> {};
+class TrialControllerNodelet : public WrapperNodelet<TrialControllerRos> {};
+class RbfIlcNodelet : public WrapperNodelet<RbfIlcRos> {};
 
 }  // namespace poi_motion_ros
 
@@ -47,3 +53,6 @@ PLUGINLIB_EXPORT_CLASS(poi_motion_ros::TableSimNodelet, nodelet::Nodelet)
 PLUGINLIB_EXPORT_CLASS(poi_motion_ros::VisionNodelet, nodelet::Nodelet)
 PLUGINLIB_EXPORT_CLASS(poi_motion_ros::ControllerNodelet, nodelet::Nodelet)
 PLUGINLIB_EXPORT_CLASS(poi_motion_ros::BagRecorderNodelet, nodelet::Nodelet)
+PLUGINLIB_EXPORT_CLASS(poi_motion_ros::WirebonderSimNodelet, nodelet::Nodelet)
+PLUGINLIB_EXPORT_CLASS(poi_motion_ros::TrialControllerNodelet, nodelet::Nodelet)
+PLUGINLIB_EXPORT_CLASS(poi_motion_ros::RbfIlcNodelet, nodelet::Nodelet)

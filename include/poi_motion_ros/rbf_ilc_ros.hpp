@@ -1,0 +1,77 @@
+// The offline RBF-ILC node of the design card (seed 001, Algorithm 1): at the
+// end of each trial it takes the trial's data, estimates the point of
+// interest by the zero-phase complementary filter, computes theta_{j+1}
+// (poi_motion::PoiLearner::update, the code poi_learn uses) and hands it to
+// the controller for the next trial.
+//
+// Live     subscribes trial/data (poi_motion/TrialData); publishes feedforward
+//          (poi_motion/FeedforwardParams, trial = j + 1).
+// From a bag  ~bag: reads every trial/data message of a recorded bag instead,
+//          computes theta_{j+1} for each, writes the report and stops (the node
+//          then exits; as a nodelet it stays idle).
+// Report   ~report (folder, optional; created): after every trial
+//          learning_trials.csv (trial, update status, costs, wall time, Kv, Ka,
+//          theta_{j+1}), trial_series.csv (every sample of every trial, SI
+//          units in the column names) and learning.mat (MATLAB: r_m, t_s and
+//          per-trial N x J matrices f_n, y_m, acc_m_per_s2, z_hat_m, e_m,
+//          z_true_m, and kv_ka_theta, J x (2 + n_theta): the parameters that
+//          produced each trial, then the last update's).
+// Parameters  ~setup_file, ~models_file, ~learning_file (required); ~error
+//             ("encoder" | "fused" | "true"; default: the learning file's).
+//
+// Threading: callbacks lock one mutex.  Not real-time safe (it is offline).
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include <poi_motion/TrialData.h>
+#include <ros/ros.h>
+
+#include "poi_motion/learning/poi_learning.hpp"
+
+namespace poi_motion_ros {
+
+//! One trial as the node saw it.
+struct IlcTrialRecord {
+  poi_motion::TrialData data;
+  poi_motion::LearningUpdate update;
+  double update_s = 0.0;  //!< wall time of the update [s]
+};
+
+class RbfIlcRos {
+ public:
+  //! Not real-time safe.  Throws poi_motion::ConfigError naming the parameter,
+  //! rosbag::BagException naming the bag.
+  RbfIlcRos(ros::NodeHandle nh, ros::NodeHandle pnh);
+  ~RbfIlcRos();
+  RbfIlcRos(const RbfIlcRos&) = delete;
+  RbfIlcRos& operator=(const RbfIlcRos&) = delete;
+
+  //! Trials processed so far.
+  std::size_t trials() const;
+  //! True when run from a bag (the work is done in the constructor).
+  bool from_bag() const { return !bag_.empty(); }
+
+ private:
+  void on_trial(const poi_motion::TrialData::ConstPtr& msg);
+  //! The update of one trial; with mutex_ held.  Returns theta_{j+1}.
+  poi_motion::FeedforwardParameters process(const poi_motion::TrialData& d);
+  void write_report() const;
+
+  ros::NodeHandle nh_, pnh_;
+  std::unique_ptr<poi_motion::PoiLearner> learner_;
+  std::string report_;
+  std::string bag_;
+
+  mutable std::mutex mutex_;
+  std::vector<IlcTrialRecord> records_;
+
+  ros::Publisher ff_pub_;
+  ros::Subscriber data_sub_;
+};
+
+}  // namespace poi_motion_ros
