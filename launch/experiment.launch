@@ -2,6 +2,10 @@
   <!-- The closed loop through ROS: table simulator, vision, controller.
        Default: nodelets in one manager, simulated time in lock-step (a run
        gives the numbers of the single-process runner, poi_run). -->
+  <arg name="experiment" default="dies"/>       <!-- dies: the die bonder (seed 000); learning: J RBF-ILC trials
+                                                     on the flexible machine (seed 001, launch/learning.launch) -->
+  <arg name="trials" default="5"/>              <!-- learning: trials in a row -->
+  <arg name="error" default=""/>                <!-- learning: encoder | fused | true; empty: config/flexible_learning.yaml's -->
   <arg name="scenario" default="$(find poi_motion)/config/scenario1_hv1.yaml"/>
   <arg name="machine" default="full"/>          <!-- synthetic | full -->
   <arg name="seed" default="1"/>
@@ -18,86 +22,97 @@
   <arg name="wait_for_summary" default="$(eval report != '')"/>  <!-- hold tick 0 until a summary listener is up -->
   <arg name="bag" default="$(eval (report + '/run.bag') if report != '' else '/tmp/poi_motion.bag')"/>  <!-- default: the report folder's run.bag -->
 
-  <param name="/use_sim_time" value="$(arg sim_time)"/>
+  <include if="$(eval experiment == 'learning')" file="$(find poi_motion)/launch/learning.launch">
+    <arg name="trials" value="$(arg trials)"/>
+    <arg name="error" value="$(arg error)"/>
+    <arg name="seed" value="$(arg seed)"/>
+    <arg name="nodelets" value="$(arg nodelets)"/>
+    <arg name="report" value="$(arg report)"/>
+    <arg name="record" value="$(arg record)"/>
+    <arg name="shutdown_when_done" value="$(arg shutdown_when_done)"/>
+  </include>
 
-  <!-- What a replay needs: sensors, commands, estimates, ground truth, tf. -->
-  <arg name="record_always" value="encoder command state_estimate truth vision/measurement vision/ack trial_summary tf"/>
-  <arg name="record_topics" value="$(eval record_always + ' diagnostics' + (' clock' if sim_time else '') + (' camera/frame_info camera/image' if machine == 'full' else ''))"/>
+  <group if="$(eval experiment == 'dies')">
+    <param name="/use_sim_time" value="$(arg sim_time)"/>
 
-  <group if="$(arg nodelets)">
-    <node pkg="nodelet" type="nodelet" name="poi_manager" args="manager" output="screen" required="true">
-      <param name="num_worker_threads" value="3"/>
-    </node>
-    <node pkg="nodelet" type="nodelet" name="table_sim" args="load poi_motion/TableSimNodelet poi_manager --no-bond"
-          output="screen" required="true">
-      <param name="scenario_file" value="$(arg scenario)"/>
-      <param name="machine" value="$(arg machine)"/>
-      <param name="seed" value="$(arg seed)"/>
-      <param name="h_vision_ms" value="$(arg h_vision_ms)"/>
-      <param name="lockstep" value="$(arg sim_time)"/>
-      <param name="shutdown_when_done" value="$(arg shutdown_when_done)"/>
-      <param name="wait_for_summary_subscriber" value="$(arg wait_for_summary)"/>
-      <param name="wait_for_recorder" value="$(arg record)"/>
-      <param name="max_real_time_factor" value="$(arg max_real_time_factor)"/>
-    </node>
-    <node if="$(arg record)" pkg="nodelet" type="nodelet" name="recorder"
-          args="load poi_motion/BagRecorderNodelet poi_manager --no-bond" output="screen" required="true">
-      <param name="bag" value="$(arg bag)"/>
-      <param name="topics" value="$(arg record_topics)"/>
-      <param name="wait_for" value="$(arg record_always)"/>
-    </node>
-    <node pkg="nodelet" type="nodelet" name="vision" args="load poi_motion/VisionNodelet poi_manager --no-bond"
-          output="screen" if="$(eval machine == 'full')">
-      <param name="scenario_file" value="$(arg scenario)"/>
-      <param name="machine" value="$(arg machine)"/>
-      <param name="h_vision_ms" value="$(arg h_vision_ms)"/>
-    </node>
-    <node pkg="nodelet" type="nodelet" name="controller" args="load poi_motion/ControllerNodelet poi_manager --no-bond"
-          output="screen" required="true">
-      <param name="scenario_file" value="$(arg scenario)"/>
-      <param name="machine" value="$(arg machine)"/>
-      <param name="h_vision_ms" value="$(arg h_vision_ms)"/>
-      <param name="fusion" value="$(arg fusion)"/>
-      <param name="bias" value="$(arg bias)"/>
-      <param name="wall_clock" value="$(eval not sim_time)"/>
+    <!-- What a replay needs: sensors, commands, estimates, ground truth, tf. -->
+    <arg name="record_always" value="encoder command state_estimate truth vision/measurement vision/ack trial_summary tf"/>
+    <arg name="record_topics" value="$(eval record_always + ' diagnostics' + (' clock' if sim_time else '') + (' camera/frame_info camera/image' if machine == 'full' else ''))"/>
+
+    <group if="$(arg nodelets)">
+      <node pkg="nodelet" type="nodelet" name="poi_manager" args="manager" output="screen" required="true">
+        <param name="num_worker_threads" value="3"/>
+      </node>
+      <node pkg="nodelet" type="nodelet" name="table_sim" args="load poi_motion/TableSimNodelet poi_manager --no-bond"
+            output="screen" required="true">
+        <param name="scenario_file" value="$(arg scenario)"/>
+        <param name="machine" value="$(arg machine)"/>
+        <param name="seed" value="$(arg seed)"/>
+        <param name="h_vision_ms" value="$(arg h_vision_ms)"/>
+        <param name="lockstep" value="$(arg sim_time)"/>
+        <param name="shutdown_when_done" value="$(arg shutdown_when_done)"/>
+        <param name="wait_for_summary_subscriber" value="$(arg wait_for_summary)"/>
+        <param name="wait_for_recorder" value="$(arg record)"/>
+        <param name="max_real_time_factor" value="$(arg max_real_time_factor)"/>
+      </node>
+      <node if="$(arg record)" pkg="nodelet" type="nodelet" name="recorder"
+            args="load poi_motion/BagRecorderNodelet poi_manager --no-bond" output="screen" required="true">
+        <param name="bag" value="$(arg bag)"/>
+        <param name="topics" value="$(arg record_topics)"/>
+        <param name="wait_for" value="$(arg record_always)"/>
+      </node>
+      <node pkg="nodelet" type="nodelet" name="vision" args="load poi_motion/VisionNodelet poi_manager --no-bond"
+            output="screen" if="$(eval machine == 'full')">
+        <param name="scenario_file" value="$(arg scenario)"/>
+        <param name="machine" value="$(arg machine)"/>
+        <param name="h_vision_ms" value="$(arg h_vision_ms)"/>
+      </node>
+      <node pkg="nodelet" type="nodelet" name="controller" args="load poi_motion/ControllerNodelet poi_manager --no-bond"
+            output="screen" required="true">
+        <param name="scenario_file" value="$(arg scenario)"/>
+        <param name="machine" value="$(arg machine)"/>
+        <param name="h_vision_ms" value="$(arg h_vision_ms)"/>
+        <param name="fusion" value="$(arg fusion)"/>
+        <param name="bias" value="$(arg bias)"/>
+        <param name="wall_clock" value="$(eval not sim_time)"/>
+      </node>
+    </group>
+
+    <group unless="$(arg nodelets)">
+      <node pkg="poi_motion" type="table_sim_node" name="table_sim" output="screen" required="true">
+        <param name="scenario_file" value="$(arg scenario)"/>
+        <param name="machine" value="$(arg machine)"/>
+        <param name="seed" value="$(arg seed)"/>
+        <param name="h_vision_ms" value="$(arg h_vision_ms)"/>
+        <param name="lockstep" value="$(arg sim_time)"/>
+        <param name="shutdown_when_done" value="$(arg shutdown_when_done)"/>
+        <param name="wait_for_summary_subscriber" value="$(arg wait_for_summary)"/>
+        <param name="wait_for_recorder" value="$(arg record)"/>
+        <param name="max_real_time_factor" value="$(arg max_real_time_factor)"/>
+      </node>
+      <node if="$(arg record)" pkg="poi_motion" type="bag_recorder_node" name="recorder" output="screen" required="true">
+        <param name="bag" value="$(arg bag)"/>
+        <param name="topics" value="$(arg record_topics)"/>
+        <param name="wait_for" value="$(arg record_always)"/>
+      </node>
+      <node pkg="poi_motion" type="vision_node" name="vision" output="screen" if="$(eval machine == 'full')"
+            respawn="$(arg vision_respawn)">
+        <param name="scenario_file" value="$(arg scenario)"/>
+        <param name="machine" value="$(arg machine)"/>
+        <param name="h_vision_ms" value="$(arg h_vision_ms)"/>
+      </node>
+      <node pkg="poi_motion" type="controller_node" name="controller" output="screen" required="true">
+        <param name="scenario_file" value="$(arg scenario)"/>
+        <param name="machine" value="$(arg machine)"/>
+        <param name="h_vision_ms" value="$(arg h_vision_ms)"/>
+        <param name="fusion" value="$(arg fusion)"/>
+        <param name="bias" value="$(arg bias)"/>
+        <param name="wall_clock" value="$(eval not sim_time)"/>
+      </node>
+    </group>
+
+    <node if="$(eval report != '')" pkg="poi_motion" type="ros_report.py" name="report" output="screen">
+      <param name="folder" value="$(arg report)"/>
     </node>
   </group>
-
-  <group unless="$(arg nodelets)">
-    <node pkg="poi_motion" type="table_sim_node" name="table_sim" output="screen" required="true">
-      <param name="scenario_file" value="$(arg scenario)"/>
-      <param name="machine" value="$(arg machine)"/>
-      <param name="seed" value="$(arg seed)"/>
-      <param name="h_vision_ms" value="$(arg h_vision_ms)"/>
-      <param name="lockstep" value="$(arg sim_time)"/>
-      <param name="shutdown_when_done" value="$(arg shutdown_when_done)"/>
-      <param name="wait_for_summary_subscriber" value="$(arg wait_for_summary)"/>
-      <param name="wait_for_recorder" value="$(arg record)"/>
-      <param name="max_real_time_factor" value="$(arg max_real_time_factor)"/>
-    </node>
-    <node if="$(arg record)" pkg="poi_motion" type="bag_recorder_node" name="recorder" output="screen" required="true">
-      <param name="bag" value="$(arg bag)"/>
-      <param name="topics" value="$(arg record_topics)"/>
-      <param name="wait_for" value="$(arg record_always)"/>
-    </node>
-    <node pkg="poi_motion" type="vision_node" name="vision" output="screen" if="$(eval machine == 'full')"
-          respawn="$(arg vision_respawn)">
-      <param name="scenario_file" value="$(arg scenario)"/>
-      <param name="machine" value="$(arg machine)"/>
-      <param name="h_vision_ms" value="$(arg h_vision_ms)"/>
-    </node>
-    <node pkg="poi_motion" type="controller_node" name="controller" output="screen" required="true">
-      <param name="scenario_file" value="$(arg scenario)"/>
-      <param name="machine" value="$(arg machine)"/>
-      <param name="h_vision_ms" value="$(arg h_vision_ms)"/>
-      <param name="fusion" value="$(arg fusion)"/>
-      <param name="bias" value="$(arg bias)"/>
-      <param name="wall_clock" value="$(eval not sim_time)"/>
-    </node>
-  </group>
-
-  <node if="$(eval report != '')" pkg="poi_motion" type="ros_report.py" name="report" output="screen">
-    <param name="folder" value="$(arg report)"/>
-  </node>
-
 </launch>

@@ -14,7 +14,14 @@ from poi_motion.msg import LearningSummary
 class Report:
     def __init__(self):
         self.folder = rospy.get_param("~folder", "")
-        self.error = rospy.get_param("rbf_ilc/error", "") or "(learning file)"
+        self.error = rospy.get_param("rbf_ilc/error", "")
+        if not self.error:
+            try:
+                import yaml
+                with open(rospy.get_param("rbf_ilc/learning_file", "")) as f:
+                    self.error = ((yaml.safe_load(f) or {}).get("learning") or {}).get("error", "fused")
+            except (OSError, TypeError):
+                self.error = "no learning (fixed feedforward)"
         self.rows = []
         rospy.Subscriber("learning_summary", LearningSummary, self.on_summary, queue_size=1000)
 
