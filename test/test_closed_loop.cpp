@@ -43,6 +43,15 @@ void expect_finite(const RunResult& r) {
 
 }  // namespace
 
+std::string config_error_of(const std::string& yaml) {
+  try {
+    parse_scenario(yaml, "test.yaml");
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  return "";
+}
+
 TEST(ClosedLoop, SameSeedSameNumbersBitForBit) {
   const Scenario sc = load_scenario(kConfig + "scenario1_hv1.yaml");
   const RunResult a = run(sc, 7, true), b = run(sc, 7, true), c = run(sc, 8, true);
@@ -162,6 +171,35 @@ TEST(ClosedLoop, IlcLearnsBetweenIterations) {
   EXPECT_EQ(m.theta[0](1), 4.0);
   EXPECT_LT(m.dies[0].st_s, 0.02);
   EXPECT_LT(m.dies[0].st_s, r.dies[0].st_s);
+}
+
+// The ILC driven by the RTS-smoothed die position of each finished iteration
+// (ilc.error_source = smoothed) learns from a zero start as the filter-driven
+// one does; on this rigid table it gains nothing (the error it sees is the
+// offset's, which no feedforward removes), but it must not lose the dies.
+// (200 seeds, poi_run: SSE and MAE means equal to 0.01 um, ST median 2-4 ms
+// longer at h_vision = 1 ms.)
+TEST(ClosedLoop, IlcFromTheSmoothedDieEstimate) {
+  Scenario sc = load_scenario(kConfig + "scenario1_hv1.yaml");
+  sc.ilc.initial_from_model = false;
+  const RunResult f = run(sc, 1, false);
+  sc.ilc.error_source = IlcErrorSource::kSmoothed;
+  const RunResult s = run(sc, 1, false);
+  ASSERT_EQ(s.theta.size(), 5u);
+  // The smoothed error also holds the offset the reference was planned
+  // without (it is known only from the whole iteration's frames), which the
+  // mass term partly absorbs: m within 15 % (the filter-driven one: 2 %).
+  EXPECT_NEAR(s.theta[4](1), sc.plant.mass_kg, 0.15 * sc.plant.mass_kg);
+  EXPECT_NE(s.theta[2](1), f.theta[2](1));  // it did use another error
+  for (std::size_t d = 0; d < s.dies.size(); ++d) {
+    std::printf("[ measured ] die %zu: SSE %.3f um (filter-driven ILC %.3f um), MAE %.3f um (%.3f), theta m %.4f kg "
+                "(%.4f)\n",
+                d + 1, s.dies[d].sse_m * 1e6, f.dies[d].sse_m * 1e6, s.dies[d].mae_m * 1e6, f.dies[d].mae_m * 1e6,
+                s.theta[d](1), f.theta[d](1));
+    EXPECT_LT(s.dies[d].sse_m, 2e-6);
+    EXPECT_NEAR(s.dies[d].mae_m, f.dies[d].mae_m, 0.5e-6);
+  }
+  EXPECT_NE(config_error_of("ilc: {error_source: camera}").find("ilc.error_source = 'camera'"), std::string::npos);
 }
 
 // GIVEN the full simulated machine (ODE table, rendered frames, sub-pixel

@@ -24,6 +24,13 @@ PoiController::PoiController(const Scenario& sc)
       psi_(static_cast<std::size_t>(sc.ticks_per_iteration())),
       err_(static_cast<std::size_t>(sc.ticks_per_iteration())) {
   sc_.validate();
+  if (sc_.ilc.error_source == IlcErrorSource::kSmoothed) {
+    const std::size_t n = psi_.size();
+    record_.u_n.reserve(n);
+    record_.z_encoder_m.reserve(n);
+    record_.vision.reserve(n);
+    r_rec_.reserve(n);
+  }
   if (sc_.ilc.initial_from_model) {
     // The model the estimator uses already knows the mass and the damping:
     // the first die need not be moved by feedback alone.
@@ -34,14 +41,35 @@ PoiController::PoiController(const Scenario& sc)
   }
 }
 
+void PoiController::push_vision(const VisionSample& s) {
+  kf_.push_vision(s);
+  if (sc_.ilc.error_source == IlcErrorSource::kSmoothed && record_.vision.size() < record_.vision.capacity()) {
+    // On the iteration's own clock (tick 0 at its first tick).
+    record_.vision.push_back({s.capture_time_s - static_cast<double>(die_start_tick_) * sc_.h_encoder_s, s.position_m});
+  }
+}
+
+std::vector<double> PoiController::smoothed_error() const {
+  const SmoothedTrial st =
+      rts_smooth(sc_.estimator, record_, Eigen::Vector3d(record_.z_encoder_m.front(), v_start_, 0.0));
+  std::vector<double> e(record_.u_n.size());
+  for (std::size_t k = 0; k < e.size(); ++k) {
+    const Eigen::Vector3d& x = st.x_smoothed[k];
+    e[k] = x(0) + x(2) + d_nom_ - r_rec_[k];
+  }
+  return e;
+}
+
 void PoiController::begin_die(double d_nom_m) {
   if (recorded_ > 0) {
     if (sc_.ilc.enabled) {
-      if (recorded_ == static_cast<int>(psi_.size())) {
-        ilc_.learn(psi_, err_);
+      const std::vector<BasisFunctionIlc::Psi> psi(psi_.begin(), psi_.begin() + recorded_);
+      if (sc_.ilc.error_source == IlcErrorSource::kSmoothed && !record_.u_n.empty()) {
+        // Every tick's error from all of the iteration's frames, not only those
+        // that had arrived by then.
+        ilc_.learn(psi, smoothed_error());
       } else {
-        ilc_.learn(std::vector<BasisFunctionIlc::Psi>(psi_.begin(), psi_.begin() + recorded_),
-                   std::vector<double>(err_.begin(), err_.begin() + recorded_));
+        ilc_.learn(psi, std::vector<double>(err_.begin(), err_.begin() + recorded_));
       }
     }
     kf_.start_new_die();
@@ -49,6 +77,11 @@ void PoiController::begin_die(double d_nom_m) {
   d_nom_ = d_nom_m;
   plan_pending_ = true;
   recorded_ = 0;
+  record_.u_n.clear();
+  record_.z_encoder_m.clear();
+  record_.vision.clear();
+  r_rec_.clear();
+  die_start_tick_ = ticks_;
 }
 
 double PoiController::tick(double z_encoder_m) {
@@ -78,8 +111,17 @@ double PoiController::tick(double z_encoder_m) {
     psi_[static_cast<std::size_t>(recorded_)] = psi;
     err_[static_cast<std::size_t>(recorded_)] = e_;
     ++recorded_;
+    if (sc_.ilc.error_source == IlcErrorSource::kSmoothed) {
+      // The smoother's tick k: encoder at k, then u over (k, k+1]; its first
+      // state is the filter's velocity and the encoder's position.
+      if (record_.u_n.empty()) v_start_ = kf_.state()(1);
+      record_.z_encoder_m.push_back(z_encoder_m);
+      record_.u_n.push_back(u_);
+      r_rec_.push_back(r_);
+    }
   }
   ++iter_k_;
+  ++ticks_;
   return u_;
 }
 

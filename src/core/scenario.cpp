@@ -371,6 +371,16 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
     sc.ilc.reg_offset = il.number("reg_offset", sc.ilc.reg_offset, 1.0, 0.0, 1e12);
     sc.ilc.learn_coulomb = il.boolean("learn_coulomb", sc.ilc.learn_coulomb);
     sc.ilc.initial_from_model = il.boolean("initial_from_model", sc.ilc.initial_from_model);
+    {
+      const std::string src = il.text("error_source", "filter");
+      if (src == "filter") {
+        sc.ilc.error_source = IlcErrorSource::kFilter;
+      } else if (src == "smoothed") {
+        sc.ilc.error_source = IlcErrorSource::kSmoothed;
+      } else {
+        throw ConfigError("ilc.error_source = '" + src + "': must be 'filter' or 'smoothed'");
+      }
+    }
     il.finish();
 
     if (top.has("seed_table1")) {

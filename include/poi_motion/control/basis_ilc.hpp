@@ -29,8 +29,16 @@
 
 namespace poi_motion {
 
+//! Which estimate of the die position the error e = z - r of a finished
+//! iteration comes from.
+enum class IlcErrorSource {
+  kFilter,    //!< the real-time filter's z_hat at each tick (the first seed)
+  kSmoothed,  //!< the fixed-interval (RTS) smoother over the whole iteration (offline, seed 001's idea)
+};
+
 struct BasisIlcParams {
   bool enabled = true;                  //!< learn between iterations
+  IlcErrorSource error_source = IlcErrorSource::kFilter;  //!< ilc.error_source: filter | smoothed
   double reg_jerk = 1e-3;               //!< relative Wdtheta of k_j, >= 0
   double reg_acceleration = 1e-6;       //!< relative Wdtheta of k_a, >= 0
   double reg_velocity = 1e-6;           //!< relative Wdtheta of k_v, >= 0

@@ -28,6 +28,7 @@
 #include "poi_motion/control/pid.hpp"
 #include "poi_motion/control/trajectory.hpp"
 #include "poi_motion/estimation/multirate_kf.hpp"
+#include "poi_motion/estimation/rts_smoother.hpp"
 #include "poi_motion/experiment/metrics.hpp"
 #include "poi_motion/experiment/scenario.hpp"
 
@@ -44,8 +45,9 @@ class PoiController {
   void begin_die(double d_nom_m);
 
   //! Real-time safe.  A frame released by the vision pipeline (die coordinates
-  //! already converted to table coordinates by the caller).
-  void push_vision(const VisionSample& s) { kf_.push_vision(s); }
+  //! already converted to table coordinates by the caller).  With
+  //! ilc.error_source = smoothed it is also kept for the iteration's smoother.
+  void push_vision(const VisionSample& s);
 
   //! Real-time safe.  One control tick: estimator, reference, PID, feedforward.
   //! Returns the force command [N] to hold over the next period.
@@ -73,6 +75,14 @@ class PoiController {
   std::vector<BasisFunctionIlc::Psi> psi_;
   std::vector<double> err_;
   int recorded_ = 0;
+  // ilc.error_source = smoothed: the iteration's record for the RTS smoother.
+  TrialRecord record_;             //!< u, encoder, frames of the iteration (preallocated)
+  std::vector<double> r_rec_;      //!< reference per tick
+  std::int64_t ticks_ = 0;         //!< ticks since construction
+  std::int64_t die_start_tick_ = 0;
+  double v_start_ = 0.0;           //!< filter velocity at the iteration's first tick
+  //! e = (smoothed die position) - r over the recorded ticks.
+  std::vector<double> smoothed_error() const;
 };
 
 //! One sample of the recorded time series.
