@@ -211,14 +211,20 @@ void write_csv(const std::string& path, const RunResult& r) {
   if (!f) throw std::runtime_error("cannot write CSV '" + path + "'");
   f.precision(12);
   f << "t_s,die,z_true_m,z_hat_m,z_encoder_die_m,vision_m,vision_capture_s,r_m,u_n,ff_n,offset_hat_m,"
-       "offset_sigma_m,acc_poi_m_per_s2,mode\n";
+       "offset_sigma_m,acc_poi_m_per_s2,innovation_m,innovation_sigma_m,nis,mode\n";
   for (const TickRecord& t : r.series) {
     f << t.t_s << ',' << t.die << ',' << t.z_true_m << ',' << t.z_hat_m << ',' << t.z_encoder_die_m << ',';
     if (std::isfinite(t.vision_m)) f << t.vision_m;
     f << ',';
     if (std::isfinite(t.vision_capture_s)) f << t.vision_capture_s;
     f << ',' << t.r_m << ',' << t.u_n << ',' << t.ff_n << ',' << t.offset_hat_m << ',' << t.offset_sigma_m << ','
-      << t.acc_poi_m_per_s2 << ',' << t.mode << '\n';
+      << t.acc_poi_m_per_s2 << ',';
+    if (std::isfinite(t.innovation_m)) {
+      f << t.innovation_m << ',' << t.innovation_sigma_m << ',' << t.nis;
+    } else {
+      f << ",,";
+    }
+    f << ',' << t.mode << '\n';
   }
 }
 

@@ -192,6 +192,8 @@ RunResult run_closed_loop(const Scenario& sc, const RunOptions& opt) {
     }
 
     const double z_e = machine.encoder();
+    const EstimatorDiagnostics& dg = ctl.estimator().diagnostics();
+    const std::uint64_t processed_before = dg.frames_fused + dg.frames_gated;
     auto t0 = Clock::now();
     const double u = ctl.tick(z_e);
     res.timing.controller_s += seconds_since(t0);
@@ -200,9 +202,18 @@ RunResult run_closed_loop(const Scenario& sc, const RunOptions& opt) {
 
     const MultiRateKalmanFilter& kf = ctl.estimator();
     if (opt.record_series) {
+      // The innovation of a frame processed (fused or gated) in this tick.
+      double innovation = kNaN, innovation_sigma = kNaN, nis = kNaN;
+      if (kf.diagnostics().frames_fused + kf.diagnostics().frames_gated != processed_before) {
+        const VisionOutcome& o = kf.last_vision_outcome();
+        innovation = o.innovation_m;
+        innovation_sigma = std::sqrt(o.innovation_var_m2);
+        nis = o.nis;
+      }
       res.series.push_back(TickRecord{t, z, ctl.z_hat_m(), z_e + d_nom, vision_now, vision_capture, ctl.r_m(), u,
                                       ctl.feedforward_n(), kf.poi_offset_m(), std::sqrt(kf.covariance()(2, 2)),
-                                      machine.accelerometer(), die + 1, kf.diagnostics().mode});
+                                      machine.accelerometer(), innovation, innovation_sigma, nis, die + 1,
+                                      kf.diagnostics().mode});
     }
 
     machine.apply_force(u);

@@ -89,6 +89,7 @@ class PoiController {
 struct TickRecord {
   double t_s, z_true_m, z_hat_m, z_encoder_die_m, vision_m, vision_capture_s, r_m, u_n, ff_n,
       offset_hat_m, offset_sigma_m, acc_poi_m_per_s2;
+  double innovation_m, innovation_sigma_m, nis;  //!< of a frame processed in this tick; NaN otherwise
   int die, mode;
 };
 
