@@ -90,6 +90,12 @@ foreach(node table_sim vision controller bag_recorder wirebonder_sim trial_contr
   set_target_properties(${node}_node PROPERTIES INSTALL_RPATH "$ORIGIN/..")
   install(TARGETS ${node}_node RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 endforeach()
+# Bag replay for tuning (reads the bags of the ROS runs; no master needed).
+add_executable(poi_replay src/ros/poi_replay.cpp)
+target_link_libraries(poi_replay PRIVATE poi_motion_ros yaml-cpp)
+target_compile_options(poi_replay PRIVATE ${POI_MOTION_WARNINGS})
+set_target_properties(poi_replay PROPERTIES INSTALL_RPATH "$ORIGIN/..")
+install(TARGETS poi_replay RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 install(TARGETS poi_motion_ros
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION})
@@ -159,16 +165,16 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
   # The ROS pipeline (starts its own master through rostest).
   find_package(rostest REQUIRED)
   add_rostest(test/pipeline.test ARGS poi_run:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}/poi_run
-              DEPENDENCIES poi_run table_sim_node vision_node controller_node bag_recorder_node poi_motion_ros)
+              DEPENDENCIES poi_run poi_replay table_sim_node vision_node controller_node bag_recorder_node poi_motion_ros)
   add_rostest(test/pipeline.test ARGS poi_run:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}/poi_run
               nodelets:=false
-              DEPENDENCIES poi_run table_sim_node vision_node controller_node bag_recorder_node poi_motion_ros)
+              DEPENDENCIES poi_run poi_replay table_sim_node vision_node controller_node bag_recorder_node poi_motion_ros)
   add_rostest(test/wall_clock.test ARGS poi_run:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}/poi_run
               DEPENDENCIES table_sim_node controller_node poi_motion_ros)
   add_rostest(test/vision_restart.test ARGS bin_dir:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}
               DEPENDENCIES poi_run table_sim_node vision_node controller_node poi_motion_ros)
   add_rostest(test/learning.test ARGS bin_dir:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}
-              DEPENDENCIES poi_learn wirebonder_sim_node trial_controller_node rbf_ilc_node bag_recorder_node
+              DEPENDENCIES poi_learn poi_replay wirebonder_sim_node trial_controller_node rbf_ilc_node bag_recorder_node
               poi_motion_ros)
   add_rostest(test/bad_param.test ARGS bin_dir:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}
               DEPENDENCIES table_sim_node vision_node controller_node)

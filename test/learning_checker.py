@@ -103,6 +103,22 @@ class Learning(unittest.TestCase):
                     self.assertEqual(a[k], b[k], "trial %s %s" % (a["trial"], k))
         print("offline from %s: %d trials, theta_{j+1} equal to the live run's" % (bag, len(offline)))
 
+        # poi_replay feeds the last recorded trial to the same update and writes theta_{j+1}.
+        import yaml
+        with tempfile.TemporaryDirectory() as tmp:
+            theta_file = os.path.join(tmp, "theta.yaml")
+            subprocess.run([os.path.join(bin_dir, "poi_replay"), "--bag", bag, "--setup",
+                            src + "/config/flexible_machine.yaml", "--models", src + "/config/flexible_models.yaml",
+                            "--learning", src + "/config/flexible_learning.yaml", "--error", "fused",
+                            "--write-theta", theta_file], check=True, capture_output=True, text=True)
+            with open(theta_file) as f:
+                y = yaml.safe_load(f)
+        self.assertEqual(y["trial"], TRIALS)
+        want = [float(live[-1][k]) for k in live[-1] if k.startswith("theta_next")]
+        self.assertEqual(len(y["initial_theta"]), len(want))
+        for a, b in zip(y["initial_theta"], want):
+            self.assertAlmostEqual(a, b, delta=1e-12 * max(1.0, abs(b)))
+
 
 if __name__ == "__main__":
     rospy.init_node("learning_checker")

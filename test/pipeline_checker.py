@@ -71,6 +71,30 @@ class Pipeline(unittest.TestCase):
         for topic in ("/camera/frame_info", "/camera/image", "/vision/measurement", "/vision/ack"):
             self.assertEqual(counts.get(topic), frames, topic)
         self.assertEqual(counts.get("/trial_summary"), len(rows))
+        self.check_replay(path)
+
+    def check_replay(self, bag):
+        """Replaying the bag through the estimator with the recorded settings
+        reproduces the recorded estimates exactly; a grid search writes a
+        scenario file the runner loads as is."""
+        import tempfile
+        bin_dir = os.path.dirname(rospy.get_param("~poi_run"))
+        scenario = rospy.get_param("~scenario_file")
+        out = subprocess.run([os.path.join(bin_dir, "poi_replay"), "--bag", bag, "--scenario", scenario],
+                             check=True, capture_output=True, text=True).stdout
+        print(out)
+        row = [l for l in out.splitlines() if "(the scenario's)" in l and "|" in l][0]
+        self.assertTrue(row.rstrip().endswith("| 0 m"), row)
+        with tempfile.TemporaryDirectory() as tmp:
+            best = os.path.join(tmp, "best.yaml")
+            out = subprocess.run([os.path.join(bin_dir, "poi_replay"), "--bag", bag, "--scenario", scenario,
+                                  "--grid", "localizer.sigma_um=0.02,0.05,0.2", "--grid",
+                                  "estimator.fusion=repropagate,larsen", "--write-best", best],
+                                 check=True, capture_output=True, text=True).stdout
+            rows = [l for l in out.splitlines() if l.startswith("  localizer.sigma_um=")]
+            self.assertEqual(len(rows), 6, out)  # 3 x 2 settings, each evaluated
+            self.assertIn("wrote " + best, out)
+            subprocess.run([rospy.get_param("~poi_run"), best, "--machine", "full"], check=True, capture_output=True)
 
 
 if __name__ == "__main__":
