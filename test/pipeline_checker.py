@@ -48,6 +48,13 @@ class Pipeline(unittest.TestCase):
             self.assertAlmostEqual(m.sse_m, r["sse_um"] * 1e-6, delta=1e-9)
             self.assertAlmostEqual(m.mae_m, r["mae_um"] * 1e-6, delta=1e-9)
         self.check_bag(rows)
+        if rospy.get_param("~nodelets", True):
+            # All four components in one manager: the RBF-ILC nodelet is up and listening.
+            import rosgraph
+            master = rosgraph.Master("/pipeline_checker")
+            _, subs, _ = master.getSystemState()
+            listeners = dict(subs).get("/trial/data", [])
+            self.assertTrue(listeners, "no subscriber of /trial/data: the RBF-ILC nodelet did not load")
 
     def check_bag(self, rows):
         """No message lost at 8 kHz: the bag has one message per tick on every
