@@ -197,6 +197,26 @@ for _i, (_m, _c, _h, _s) in enumerate(EXTRA_CASES):
 
 
 
+class SeriesExport(unittest.TestCase):
+    """poi_run --mat writes the --csv series as MATLAB column vectors of the same names."""
+
+    def test_mat_equals_csv(self):
+        import numpy as np
+        import scipy.io
+        with tempfile.TemporaryDirectory() as tmp:
+            csv, mat = os.path.join(tmp, "s.csv"), os.path.join(tmp, "s.mat")
+            subprocess.run([POI_RUN, os.path.join(CONFIG_DIR, "scenario1_hv1.yaml"), "--csv", csv, "--mat", mat],
+                           check=True, stdout=subprocess.DEVNULL)
+            table = np.genfromtxt(csv, delimiter=",", names=True)
+            m = scipy.io.loadmat(mat)
+        for name in table.dtype.names:
+            self.assertIn(name, m)
+            a, b = table[name], m[name].ravel()
+            self.assertEqual(a.shape, b.shape, name)
+            same = np.isclose(a, b, rtol=1e-11, atol=0.0) | (np.isnan(a) & np.isnan(b))
+            self.assertTrue(same.all(), name)
+
+
 class CountingResult(unittest.TextTestResult):
     """Counts passes so the summary line can report them."""
 

@@ -1,7 +1,7 @@
 // poi_run: the single-process closed loop of poi_motion.
 //
 //   poi_run [scenario.yaml] [--seed S] [--seeds N] [--compare] [--json]
-//           [--csv FILE] [--print-model]
+//           [--csv FILE] [--mat FILE] [--print-model]
 //
 // Runs the scenario once (seed S) and prints the per-die table beside the
 // seed's Table I; with --seeds N also N Monte Carlo noise seeds (S, S+1, ...)
@@ -19,6 +19,7 @@
 
 #include "poi_motion/experiment/closed_loop.hpp"
 #include "poi_motion/experiment/scenario.hpp"
+#include "poi_motion/io/mat_file.hpp"
 #include "poi_motion/statistics.hpp"
 #include "poi_motion/validation.hpp"
 
@@ -61,7 +62,7 @@ std::string json_num(double x) {
 void usage() {
   std::fprintf(stderr,
                "usage: poi_run [scenario.yaml] [--machine synthetic|full|both] [--seed S] [--seeds N] [--compare] [--json] "
-               "[--csv FILE] [--print-model]\n");
+               "[--csv FILE] [--mat FILE] [--print-model]\n");
 }
 
 std::vector<DieStats> monte_carlo(const Scenario& sc, std::uint64_t seed0, int n) {
@@ -228,6 +229,34 @@ void write_csv(const std::string& path, const RunResult& r) {
   }
 }
 
+//! The series as MATLAB column vectors named like the CSV columns (units in the names).
+void write_mat(const std::string& path, const RunResult& r) {
+  MatWriter w(path);
+  const auto col = [&r](auto field) {
+    std::vector<double> v;
+    v.reserve(r.series.size());
+    for (const TickRecord& t : r.series) v.push_back(static_cast<double>(t.*field));
+    return v;
+  };
+  w.write("t_s", col(&TickRecord::t_s));
+  w.write("die", col(&TickRecord::die));
+  w.write("z_true_m", col(&TickRecord::z_true_m));
+  w.write("z_hat_m", col(&TickRecord::z_hat_m));
+  w.write("z_encoder_die_m", col(&TickRecord::z_encoder_die_m));
+  w.write("vision_m", col(&TickRecord::vision_m));
+  w.write("vision_capture_s", col(&TickRecord::vision_capture_s));
+  w.write("r_m", col(&TickRecord::r_m));
+  w.write("u_n", col(&TickRecord::u_n));
+  w.write("ff_n", col(&TickRecord::ff_n));
+  w.write("offset_hat_m", col(&TickRecord::offset_hat_m));
+  w.write("offset_sigma_m", col(&TickRecord::offset_sigma_m));
+  w.write("acc_poi_m_per_s2", col(&TickRecord::acc_poi_m_per_s2));
+  w.write("innovation_m", col(&TickRecord::innovation_m));
+  w.write("innovation_sigma_m", col(&TickRecord::innovation_sigma_m));
+  w.write("nis", col(&TickRecord::nis));
+  w.write("mode", col(&TickRecord::mode));
+}
+
 void print_model(const Scenario& sc) {
   const DiscreteMassDamper d = discretize(sc.plant, sc.h_encoder_s);
   const Eigen::Matrix2d Q = process_noise(d, sc.force_noise_n);
@@ -242,7 +271,7 @@ void print_model(const Scenario& sc) {
 
 int main(int argc, char** argv) {
   std::string path = "config/scenario1_hv1.yaml";
-  std::string csv;
+  std::string csv, mat;
   int seeds = 0;
   long long seed_arg = -1;
   bool compare = false, json = false, model = false;
@@ -265,6 +294,8 @@ int main(int argc, char** argv) {
         require(seed_arg >= 0, "--seed", static_cast<double>(seed_arg), "must be >= 0");
       } else if (a == "--csv") {
         csv = need("--csv");
+      } else if (a == "--mat") {
+        mat = need("--mat");
       } else if (a == "--machine") {
         machine = need("--machine");
       } else if (a == "--compare") {
@@ -338,7 +369,7 @@ int main(int argc, char** argv) {
       RunOptions o;
       o.seed = seed;
       // --machine both records the full machine; otherwise the configured estimator.
-      o.record_series = !csv.empty() && all.size() == (both ? variants.size() - 1 : 0);
+      o.record_series = (!csv.empty() || !mat.empty()) && all.size() == (both ? variants.size() - 1 : 0);
       vr.single = run_closed_loop(v.sc, o);
       if (seeds > 0) vr.mc = monte_carlo(v.sc, seed, seeds);
       all.push_back(std::move(vr));
@@ -348,6 +379,7 @@ int main(int argc, char** argv) {
       if (!vr.single.series.empty()) recorded = &vr;
     }
     if (!csv.empty() && recorded) write_csv(csv, recorded->single);
+    if (!mat.empty() && recorded) write_mat(mat, recorded->single);
     if (json) {
       print_json(all, base, seed);
       return 0;

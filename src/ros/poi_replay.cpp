@@ -44,6 +44,7 @@
 #include <poi_motion/VisionMeasurement.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -382,7 +383,14 @@ int main(int argc, char** argv) {
     double best = std::numeric_limits<double>::infinity();
     YAML::Node best_doc;
     std::string best_label;
+    const auto t_start = std::chrono::steady_clock::now();
     for (std::size_t c = 0; c < combos; ++c) {
+      if (combos > 1 && c > 0) {
+        const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+        const double rate = static_cast<double>(c) / el;
+        std::fprintf(stderr, "\rpoi_replay: %zu / %zu settings, %.1f per s, %.0f s left   ", c, combos, rate,
+                     static_cast<double>(combos - c) / rate);
+      }
       YAML::Node doc = YAML::Clone(base);
       std::string label;
       std::size_t idx = c;
@@ -421,6 +429,7 @@ int main(int argc, char** argv) {
         std::printf("  %-58s | refused: %s\n", label.c_str(), e.what());
       }
     }
+    if (combos > 1) std::fprintf(stderr, "\rpoi_replay: %zu / %zu settings done%30s\n", combos, combos, "");
     if (!best_label.empty()) std::printf("best (%s): %s\n", objective.c_str(), best_label.c_str());
     if (o.count("write-best")) {
       if (best_label.empty()) throw std::runtime_error("no setting could be evaluated: nothing to write");
