@@ -14,7 +14,7 @@ PACKAGES=(
   python3-colcon-output
   libeigen3-dev libyaml-cpp-dev libopencv-dev libode-dev libmatio-dev
   libgtest-dev libbenchmark-dev
-  python3-numpy python3-scipy python3-yaml python3-matplotlib
+  python3-numpy python3-scipy python3-yaml python3-matplotlib python3-distributed python3-dask
   ros-base-dev libroscpp-dev python3-rospy python3-rostest librostest-dev librosbag-dev python3-rosbag
   librosbag-storage-dev libtopic-tools-dev python3-diagnostic-msgs python3-rosnode python3-std-msgs
   libnodeletlib-dev libnodelet-dev libtf2-ros-dev libcv-bridge-dev libimage-transport-dev
