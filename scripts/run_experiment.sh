@@ -27,7 +27,17 @@ echo
 echo "ROS run (roslaunch poi_motion experiment.launch, nodelets, lock-step; log in $out/ros/launch.log):"
 cat "$out/ros/table.txt"
 grep -o "recorder: .* closed, [0-9]* messages:.*" "$out/ros/launch.log" | sed 's/\x1b\[[0-9;]*m//g' || true
+# Seed 001's learning trials on the flexible machine (Fig. 7, task flexibility, baselines).
+(cd "$POI_REPO" && "$POI_REPO/install/poi_motion/lib/poi_motion/poi_learn" --trials 8 --quiet --out "$out/learning" \
+  > "$out/learning.txt")
+echo
+sed -n '/last trial, true point-of-interest error/,/fused vs true/p' "$out/learning.txt"
 echo
 echo "report: $out/table.txt (estimators, per-die tables), $out/machines.txt (synthetic vs full machine),"
 echo "        $out/ros/table.txt, $out/ros/trial_summary.csv, $out/ros/run.bag (the ROS run),"
-echo "        $out/metrics.json, $out/machines.json, $out/series.csv, $out/series_full.csv (time series, SI units)"
+echo "        $out/metrics.json, $out/machines.json, $out/series.csv, $out/series_full.csv (time series, SI units),"
+echo "        $out/learning.txt, $out/learning/ (seed 001 learning trials: CSV, theta, learning.mat)"
+# Figures (the seed's Fig. 7-9, estimator diagnostics, learning curves), report.md,
+# a self-contained report.html and series.mat; its last line says where it is.
+/usr/bin/python3 "$POI_REPO/install/poi_motion/lib/poi_motion/poi_report.py" "$out" --scenario "$scenario" \
+  --learning "$out/learning"

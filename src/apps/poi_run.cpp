@@ -182,6 +182,15 @@ void print_json(const std::vector<VariantResult>& all, const Scenario& base, std
       << ",\"frames_stale_die\":" << vr.single.diagnostics.frames_stale_die
       << ",\"frames_too_old\":" << vr.single.diagnostics.frames_too_old
       << ",\"slip_alarms\":" << vr.single.diagnostics.slip_alarms << "}";
+    // The first seed's basis-ILC parameters used in each iteration (eq. 22).
+    o << ",\"ilc_theta_names\":[\"k_j_kg_m_per_s\",\"k_a_kg\",\"k_v_n_s_per_m\",\"k_c_n\",\"k_s_n_per_m\",\"k_so_n\"]"
+      << ",\"ilc_theta\":[";
+    for (std::size_t j = 0; j < vr.single.theta.size(); ++j) {
+      o << (j ? "," : "") << "[";
+      for (int i = 0; i < BasisFunctionIlc::kBasis; ++i) o << (i ? "," : "") << json_num(vr.single.theta[j](i));
+      o << "]";
+    }
+    o << "]";
     const RunTiming& tm = vr.single.timing;
     o << ",\"timing_s\":{\"total\":" << json_num(tm.total_s) << ",\"simulated\":" << json_num(tm.simulated_s)
       << ",\"plant\":" << json_num(tm.plant_s) << ",\"render\":" << json_num(tm.render_s)
