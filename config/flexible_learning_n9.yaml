@@ -24,3 +24,4 @@ fusion:                    # zero-phase complementary filter (section 3.1, Appen
   noise_order: 2           # extra low-pass on the accelerometer
   noise_cutoff_hz: 1000.0
   drift_removal: fit_to_encoder   # none | remove_mean | fit_to_encoder
+  deflection_correction: false    # true: low-pass y - (m_p / k) a (config/flexible_learning_corrected.yaml)

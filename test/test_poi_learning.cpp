@@ -84,6 +84,8 @@ TEST(LearningConfig, BadEntriesNameTheKey) {
             std::string::npos);
   EXPECT_NE(config_error("fusion: {crossover_hz: 5000}").find("fusion"), std::string::npos);
   EXPECT_NE(config_error("fusion: {drift_removal: magic}").find("fusion.drift_removal = 'magic'"), std::string::npos);
+  EXPECT_NE(config_error("fusion: {deflection_correction: maybe}").find("fusion.deflection_correction"),
+            std::string::npos);
   EXPECT_NE(config_error("learning: {speed: 1}").find("unknown key 'learning.speed'"), std::string::npos);
   EXPECT_NE(config_error("learning: {basis: {xi_a: [[0]], xi_b: [[2]]}}").find("learning"), std::string::npos);
 }
@@ -156,6 +158,34 @@ TEST(PoiLearning, Fig7FusedBeatsEncoderAndNearsTheTrueOptimum) {
     EXPECT_LE(last[1] / last[2], 1.10) << "seed " << seed;
     EXPECT_GE(last[1] / last[2], 1.0 - 0.05) << "seed " << seed;  // the truth is the optimum, up to noise
   }
+}
+
+// The extension: taking the tip's quasi-static deflection (fitted m_p / k
+// times the accelerometer) out of the encoder before the low-pass.
+TEST(PoiLearning, DeflectionCorrectionReachesTheTrueOptimum) {
+  Fixture fx;
+  LearningConfig corrected = load_learning_config(kConfig + "flexible_learning_corrected.yaml", fx.setup.machine.h_s);
+  ASSERT_TRUE(corrected.deflection_correction);
+  corrected.basis = fx.cfg.basis;  // the same n_theta = 5 problem as Fig7 above
+  corrected.k_max = fx.cfg.k_max;
+  const FlexibleTrial tr =
+      run_flexible_trial(fx.setup.machine, fx.ref, std::vector<double>(fx.ref.size(), 0.0), 1);
+  const double plain = norm2(minus(PoiLearner(fx.setup, fx.models, fx.cfg).fused_poi(tr.y_m, tr.acc_m_per_s2), tr.z_true_m));
+  const double with = norm2(minus(PoiLearner(fx.setup, fx.models, corrected).fused_poi(tr.y_m, tr.acc_m_per_s2), tr.z_true_m));
+  double last[2] = {0, 0};
+  int i = 0;
+  for (LearningSignal s : {LearningSignal::kFused, LearningSignal::kTrue}) {
+    LearningConfig c = corrected;
+    c.signal = s;
+    const PoiLearner learner(fx.setup, fx.models, c);
+    FeedforwardParameters p = learner.initial();
+    last[i++] = learn(fx, learner, fx.ref, 3, &p).back();
+  }
+  std::printf("[ measured ] ||z^ - z||_2: %.1f um with the deflection correction, %.1f um without; minimising the "
+              "corrected estimate: %.2f um against %.2f um for the true error (%+.2f %%)\n",
+              with * 1e6, plain * 1e6, last[0] * 1e6, last[1] * 1e6, 100.0 * (last[0] / last[1] - 1.0));
+  EXPECT_LT(with, plain / 4.0);
+  EXPECT_LT(last[0] / last[1], 1.02);
 }
 
 TEST(PoiLearning, LearnedThetaCarriesToAnotherTask) {

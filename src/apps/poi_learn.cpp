@@ -187,8 +187,9 @@ int main(int argc, char** argv) {
                 "task %zu samples (h = %g ms)\n",
                 to_string(cfg.method), cfg.method == LearningMethod::kRbf ? cfg.basis.n_theta() : 0, cfg.k_max,
                 cfg.trials, static_cast<unsigned long long>(seed), ref.size(), ref2.size(), setup.machine.h_s * 1e3);
-    std::printf("  fusion: order %d, cross-over %.3g Hz; models %s (fitted), never the simulator's parameters\n",
-                cfg.fusion.order, cfg.fusion.crossover_hz, o.models.c_str());
+    std::printf("  fusion: order %d, cross-over %.3g Hz%s; models %s (fitted), never the simulator's parameters\n",
+                cfg.fusion.order, cfg.fusion.crossover_hz,
+                cfg.deflection_correction ? ", deflection correction" : "", o.models.c_str());
 
     std::vector<TrialRow> all;
     std::map<std::string, Run> runs;

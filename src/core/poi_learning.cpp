@@ -149,6 +149,14 @@ LearningConfig parse_learning_config(const std::string& yaml_text, const std::st
       c.fusion.noise_order = static_cast<int>(f.integer("noise_order", c.fusion.noise_order, 0, 10));
       c.fusion.noise_cutoff_hz = f.number("noise_cutoff_hz", c.fusion.noise_cutoff_hz, 1.0, 1e-9, 1e9);
       c.fusion.drift_removal = parse_drift(f.text("drift_removal", "fit_to_encoder"), "fusion.drift_removal");
+      const YAML::Node dc = f.get("deflection_correction");
+      if (Section::present(dc)) {
+        try {
+          c.deflection_correction = dc.as<bool>();
+        } catch (const YAML::Exception&) {
+          throw ConfigError("fusion.deflection_correction: must be true or false");
+        }
+      }
       f.finish();
     }
     top.finish();
@@ -231,7 +239,11 @@ std::vector<double> PoiLearner::fused_poi(const std::vector<double>& y_m, const 
   std::vector<double> a(acc.size());
   for (std::size_t k = 0; k + 1 < acc.size(); ++k) a[k] = 0.5 * (acc[k] + acc[k + 1]);
   if (!acc.empty()) a.back() = acc.back();
-  return fusion_.estimate(y_m, a).z_hat_m;
+  if (!cfg_.deflection_correction) return fusion_.estimate(y_m, a).z_hat_m;
+  const double compliance = fitted_.poi_mass_kg / fitted_.poi_stiffness_n_per_m;  // [m / (m/s^2)]
+  std::vector<double> y(y_m.size());
+  for (std::size_t k = 0; k < y.size(); ++k) y[k] = y_m[k] - compliance * a[k];
+  return fusion_.estimate(y, a).z_hat_m;
 }
 
 std::vector<double> PoiLearner::error_signal(const TrialSignals& t, const std::vector<double>& z_hat_m) const {

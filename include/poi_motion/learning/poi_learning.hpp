@@ -60,6 +60,12 @@ struct LearningConfig {
   bool learn_kv_ka = false;     //!< rbf: also learn Kv, Ka
   RbfInnerIteration iteration = RbfInnerIteration::kAppendixA;
   ComplementaryFilterParams fusion;  //!< the zero-phase complementary filter (sample period = machine h)
+  //! fusion.deflection_correction: feed the low-pass y - (m_p / k) a instead of
+  //! y, i.e. take the point of interest's quasi-static deflection out of the
+  //! encoder with the fitted compliance (an extension of the seed's model-free
+  //! filter: below the cross-over the encoder otherwise passes the spring's
+  //! deflection m_p a / k, ~10 um at 10 m/s^2 here).
+  bool deflection_correction = false;
 
   //! Throws ConfigError "<key> = <value>: <rule>".
   void validate() const;
