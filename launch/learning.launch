@@ -36,6 +36,7 @@
       <param name="shutdown_when_done" value="$(arg shutdown_when_done)"/>
       <param name="wait_for_summary_subscriber" value="$(arg wait_for_summary)"/>
       <param name="min_summary_subscribers" value="$(arg summary_subscribers)"/>
+      <param name="wait_for_recorder" value="$(arg record)"/>
     </node>
     <node pkg="nodelet" type="nodelet" name="trial_controller" args="load poi_motion/TrialControllerNodelet poi_manager --no-bond"
           output="screen" required="true">
@@ -64,6 +65,7 @@
       <param name="shutdown_when_done" value="$(arg shutdown_when_done)"/>
       <param name="wait_for_summary_subscriber" value="$(arg wait_for_summary)"/>
       <param name="min_summary_subscribers" value="$(arg summary_subscribers)"/>
+      <param name="wait_for_recorder" value="$(arg record)"/>
     </node>
     <node pkg="poi_motion" type="trial_controller_node" name="trial_controller" output="screen" required="true">
       <param name="setup_file" value="$(arg setup)"/>
@@ -85,11 +87,22 @@
     <param name="folder" value="$(arg report)"/>
   </node>
 
-  <!-- The trials, the updates and the summaries: rbf_ilc_node ~bag:=... relearns from it. -->
-  <node if="$(arg record)" pkg="poi_motion" type="bag_recorder_node" name="learning_recorder" output="screen">
-    <param name="bag" value="$(arg bag)"/>
-    <param name="topics" value="trial/data feedforward learning_summary"/>
-    <param name="wait_for" value="trial/data learning_summary"/>
-    <param name="close_after" value="learning_summary"/>
-  </node>
+  <!-- The trials, the updates and the summaries (the simulator waits for the
+       recorder): rbf_ilc_node ~bag:=... relearns from it. -->
+  <group if="$(arg record)">
+    <node if="$(arg nodelets)" pkg="nodelet" type="nodelet" name="learning_recorder"
+          args="load poi_motion/BagRecorderNodelet poi_manager --no-bond" output="screen" required="true">
+      <param name="bag" value="$(arg bag)"/>
+      <param name="topics" value="trial/data feedforward learning_summary"/>
+      <param name="wait_for" value="trial/data learning_summary"/>
+      <param name="close_after" value="learning_summary"/>
+    </node>
+    <node unless="$(arg nodelets)" pkg="poi_motion" type="bag_recorder_node" name="learning_recorder" output="screen"
+          required="true">
+      <param name="bag" value="$(arg bag)"/>
+      <param name="topics" value="trial/data feedforward learning_summary"/>
+      <param name="wait_for" value="trial/data learning_summary"/>
+      <param name="close_after" value="learning_summary"/>
+    </node>
+  </group>
 </launch>

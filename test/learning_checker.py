@@ -96,7 +96,7 @@ class Learning(unittest.TestCase):
                                 "_bag:=" + bag, "_report:=" + tmp], capture_output=True, text=True, timeout=120)
             self.assertEqual(p.returncode, 0, p.stdout + p.stderr)
             offline = read_csv(os.path.join(tmp, "learning_trials.csv"))
-        self.assertGreaterEqual(len(offline), TRIALS - 1)
+        self.assertEqual(len(offline), TRIALS)  # the simulator waited for the recorder: every trial is in the bag
         for a, b in zip(live, offline):
             for k in a:
                 if k.startswith("theta_next") or k.endswith("_next_n_s_per_m") or k.endswith("next_kg"):

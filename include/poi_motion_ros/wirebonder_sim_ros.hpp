@@ -22,7 +22,9 @@
 //             ~seed (int >= 0; default: the file's machine.seed),
 //             ~start_timeout_s (default 10), ~shutdown_when_done (default true),
 //             ~wait_for_summary_subscriber (default false: trial 0 waits for
-//             ~min_summary_subscribers, default 1, on learning_summary).
+//             ~min_summary_subscribers, default 1, on learning_summary),
+//             ~wait_for_recorder (default false: trial 0 waits for recorder/ready,
+//             the shutdown for recorder/closed, as the table simulator does).
 //
 // Threading: callbacks lock one mutex.  Not real-time safe (the simulator).
 #pragma once
@@ -35,7 +37,9 @@
 
 #include <poi_motion/ForceCommand.h>
 #include <ros/ros.h>
+#include <std_msgs/Bool.h>
 #include <std_msgs/UInt32.h>
+#include <std_msgs/UInt64.h>
 
 #include "poi_motion/experiment/flexible_trial.hpp"
 
@@ -66,6 +70,8 @@ class WirebonderSimRos {
  private:
   void on_command(const poi_motion::ForceCommand::ConstPtr& msg);
   void on_ready(const std_msgs::UInt32::ConstPtr& msg);
+  void on_recorder_ready(const std_msgs::Bool::ConstPtr& msg);
+  void on_recorder_closed(const std_msgs::UInt64::ConstPtr& msg);
   void on_start_poll(const ros::WallTimerEvent&);
   void on_shutdown_timer(const ros::WallTimerEvent&);
   void try_start_trial();     //!< with mutex_ held
@@ -81,6 +87,7 @@ class WirebonderSimRos {
   bool shutdown_when_done_ = true;
   bool wait_for_summary_ = false;
   int min_summary_subscribers_ = 1;
+  bool wait_for_recorder_ = false;
   bool use_sim_time_ = false;
 
   mutable std::mutex mutex_;
@@ -88,6 +95,9 @@ class WirebonderSimRos {
   bool running_ = false;          //!< a trial is in progress
   bool started_ = false;          //!< peers connected
   bool done_ = false;
+  bool recorder_ready_ = false;
+  bool recorder_closed_ = false;
+  ros::WallTime finish_wall_;
   std::uint32_t j_ = 0;           //!< trial in progress or next
   std::int64_t ready_for_ = -1;   //!< highest trial/ready received
   std::size_t k_ = 0;             //!< sample in flight
@@ -97,7 +107,7 @@ class WirebonderSimRos {
   ros::WallTime start_poll_began_, last_info_;
 
   ros::Publisher clock_pub_, sample_pub_, summary_pub_;
-  ros::Subscriber command_sub_, ready_sub_;
+  ros::Subscriber command_sub_, ready_sub_, recorder_ready_sub_, recorder_closed_sub_;
   ros::WallTimer start_timer_, shutdown_timer_;
 };
 

@@ -19,6 +19,7 @@ namespace {
 constexpr std::size_t kQueue = 1000;
 constexpr double kStartPollS = 0.01;
 constexpr double kShutdownGraceS = 0.5;
+constexpr double kRecorderCloseTimeoutS = 60.0;
 }  // namespace
 
 WirebonderSimRos::WirebonderSimRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
@@ -38,6 +39,7 @@ WirebonderSimRos::WirebonderSimRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh
     poi_motion::require_in_range(pnh_.resolveName("start_timeout_s"), start_timeout_s_, 0.0, 1e6);
     shutdown_when_done_ = optional_param(pnh_, "shutdown_when_done", shutdown_when_done_, "a bool");
     wait_for_summary_ = optional_param(pnh_, "wait_for_summary_subscriber", wait_for_summary_, "a bool");
+    wait_for_recorder_ = optional_param(pnh_, "wait_for_recorder", wait_for_recorder_, "a bool");
     min_summary_subscribers_ = optional_param(pnh_, "min_summary_subscribers", min_summary_subscribers_, "an integer");
     poi_motion::require(min_summary_subscribers_ >= 1 && min_summary_subscribers_ <= 100,
                         pnh_.resolveName("min_summary_subscribers"), min_summary_subscribers_,
@@ -54,6 +56,10 @@ WirebonderSimRos::WirebonderSimRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh
   summary_pub_ = nh_.advertise<poi_motion::LearningSummary>("learning_summary", kQueue, /*latch=*/true);
   command_sub_ = nh_.subscribe("command", kQueue, &WirebonderSimRos::on_command, this, hints);
   ready_sub_ = nh_.subscribe("trial/ready", kQueue, &WirebonderSimRos::on_ready, this, hints);
+  if (wait_for_recorder_) {
+    recorder_ready_sub_ = nh_.subscribe("recorder/ready", 1, &WirebonderSimRos::on_recorder_ready, this, hints);
+    recorder_closed_sub_ = nh_.subscribe("recorder/closed", 1, &WirebonderSimRos::on_recorder_closed, this, hints);
+  }
   ROS_INFO("wirebonder_sim: %u trials of %zu samples (h = %g ms), seed %llu; waiting for the controller", trials_,
            ref_.size(), setup_.machine.h_s * 1e3, static_cast<unsigned long long>(seed_));
   start_poll_began_ = last_info_ = ros::WallTime::now();
@@ -63,6 +69,8 @@ WirebonderSimRos::WirebonderSimRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh
 WirebonderSimRos::~WirebonderSimRos() {
   command_sub_.shutdown();
   ready_sub_.shutdown();
+  recorder_ready_sub_.shutdown();
+  recorder_closed_sub_.shutdown();
   start_timer_.stop();
   shutdown_timer_.stop();
 }
@@ -82,7 +90,8 @@ void WirebonderSimRos::on_start_poll(const ros::WallTimerEvent&) {
   if (started_) return;
   const bool ok = sample_pub_.getNumSubscribers() > 0 && command_sub_.getNumPublishers() > 0 &&
                   ready_sub_.getNumPublishers() > 0 && (!wait_for_summary_ ||
-                   summary_pub_.getNumSubscribers() >= static_cast<std::uint32_t>(min_summary_subscribers_));
+                   summary_pub_.getNumSubscribers() >= static_cast<std::uint32_t>(min_summary_subscribers_)) &&
+                  (!wait_for_recorder_ || recorder_ready_);
   if (ok) {
     started_ = true;
     start_timer_.stop();
@@ -97,6 +106,16 @@ void WirebonderSimRos::on_start_poll(const ros::WallTimerEvent&) {
     done_ = true;
     if (shutdown_when_done_) ros::requestShutdown();
   }
+}
+
+void WirebonderSimRos::on_recorder_ready(const std_msgs::Bool::ConstPtr& msg) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  recorder_ready_ = recorder_ready_ || msg->data;
+}
+
+void WirebonderSimRos::on_recorder_closed(const std_msgs::UInt64::ConstPtr&) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  recorder_closed_ = true;
 }
 
 void WirebonderSimRos::on_ready(const std_msgs::UInt32::ConstPtr& msg) {
@@ -178,8 +197,10 @@ void WirebonderSimRos::end_trial() {
   if (last) {
     done_ = true;
     if (shutdown_when_done_) {
+      // Repeats: with a recorder it waits (at most kRecorderCloseTimeoutS) for recorder/closed.
+      finish_wall_ = ros::WallTime::now();
       shutdown_timer_ =
-          nh_.createWallTimer(ros::WallDuration(kShutdownGraceS), &WirebonderSimRos::on_shutdown_timer, this, true);
+          nh_.createWallTimer(ros::WallDuration(kShutdownGraceS), &WirebonderSimRos::on_shutdown_timer, this);
     }
     return;
   }
@@ -187,6 +208,11 @@ void WirebonderSimRos::end_trial() {
   try_start_trial();
 }
 
-void WirebonderSimRos::on_shutdown_timer(const ros::WallTimerEvent&) { ros::requestShutdown(); }
+void WirebonderSimRos::on_shutdown_timer(const ros::WallTimerEvent&) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (wait_for_recorder_ && !recorder_closed_ && (ros::WallTime::now() - finish_wall_).toSec() < kRecorderCloseTimeoutS)
+    return;
+  ros::requestShutdown();  // idempotent
+}
 
 }  // namespace poi_motion_ros
