@@ -8,19 +8,9 @@ simulator) and writes <folder>/learning_table.txt and
 import os
 
 import rospy
-try:
-    from poi_motion.msg import LearningSummary
-except ImportError:
-    # Run from an install or devel space whose Python path the caller did not
-    # set (rostest from the build tree): the generated messages sit in
-    # <prefix>/lib/python3/dist-packages beside this script's lib/poi_motion.
-    import importlib
-    import sys
-    sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "python3",
-                                    "dist-packages"))
-    import poi_motion  # noqa: E402
-    importlib.reload(poi_motion)
-    from poi_motion.msg import LearningSummary
+from poi_motion_msgs import message_module
+
+LearningSummary = message_module().LearningSummary
 
 
 class Report:

@@ -35,6 +35,12 @@
 
 namespace poi_motion_ros {
 
+//! The learning inputs held by a TrialData message (pointers into it: the
+//! message must outlive the result).  z_true_m is null when the message has none.
+poi_motion::TrialSignals trial_signals(const poi_motion::TrialData& d);
+//! The feedforward parameters that produced the trial (theta_j, Kv, Ka).
+poi_motion::FeedforwardParameters trial_parameters(const poi_motion::TrialData& d);
+
 //! One trial as the node saw it.
 struct IlcTrialRecord {
   poi_motion::TrialData data;

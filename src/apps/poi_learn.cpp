@@ -98,21 +98,25 @@ Run learn(const FlexibleSetup& setup, const PoiLearner& learner, const Reference
     row.ez_peak = peak(tr.ez_true_m);
     row.ey_2norm = norm2(tr.ey_m);
     row.ey_peak = peak(tr.ey_m);
-    std::vector<double> zh = learner.fused_poi(tr.y_m, tr.acc_m_per_s2), d(zh.size());
-    for (std::size_t k = 0; k < zh.size(); ++k) d[k] = zh[k] - tr.z_true_m[k];
-    row.est_2norm = norm2(d);
+    // The update fuses the trial's estimate itself; only the last trial's is fused here.
+    std::vector<double> zh;
     if (j + 1 < trials || update_last) {
-      const LearningUpdate u = learner.update(signals_of(tr), p);
+      LearningUpdate u = learner.update(signals_of(tr), p);
       row.status = u.status;
+      zh = std::move(u.z_hat_m);
       if (learner.config().method == LearningMethod::kNormOptimal) {
-        f = u.f_next_n;
+        f = std::move(u.f_next_n);
       } else {
         p = u.next;
         f = learner.feedforward(p, ref);
       }
     } else {
       row.status = "-";
+      zh = learner.fused_poi(tr.y_m, tr.acc_m_per_s2);
     }
+    std::vector<double> d(zh.size());
+    for (std::size_t k = 0; k < zh.size(); ++k) d[k] = zh[k] - tr.z_true_m[k];
+    row.est_2norm = norm2(d);
     run.rows.push_back(row);
     run.trials.push_back(tr);
     run.z_hat.push_back(std::move(zh));

@@ -510,8 +510,8 @@ FlexibleModels parse_flexible_models(const std::string& yaml_text, const std::st
     if (!Section::present(n)) throw ConfigError(ms.key_path(key) + ": missing ({num: [...], den: [...]})");
     Section s(n, ms.key_path(key));
     TransferFunction t;
-    t.b = s.numbers("num", true, -1e300, 1e300, 1, 100);
-    t.a = s.numbers("den", true, -1e300, 1e300, 1, 100);
+    t.b = s.required_numbers("num", -1e300, 1e300, 1, 100);
+    t.a = s.required_numbers("den", -1e300, 1e300, 1, 100);
     s.finish();
     require(t.a[0] != 0.0, s.key_path("den[0]"), t.a[0], "must be != 0");
     return t;

@@ -124,14 +124,7 @@ LearningConfig parse_learning_config(const std::string& yaml_text, const std::st
       c.w_f = l.number("w_f_per_n2", c.w_f, 1.0, 0.0, 1e300);
       c.w_df = l.number("w_df_per_n2", c.w_df, 1.0, 0.0, 1e300);
       c.advance_samples = static_cast<int>(l.integer("advance_samples", c.advance_samples, 0, 100000));
-      const YAML::Node kk = l.get("learn_kv_ka");
-      if (Section::present(kk)) {
-        try {
-          c.learn_kv_ka = kk.as<bool>();
-        } catch (const YAML::Exception&) {
-          throw ConfigError("learning.learn_kv_ka: must be true or false");
-        }
-      }
+      c.learn_kv_ka = l.boolean("learn_kv_ka", c.learn_kv_ka);
       const std::string it = l.text("iteration", "appendix_a");
       if (it == "appendix_a") {
         c.iteration = RbfInnerIteration::kAppendixA;
@@ -149,14 +142,7 @@ LearningConfig parse_learning_config(const std::string& yaml_text, const std::st
       c.fusion.noise_order = static_cast<int>(f.integer("noise_order", c.fusion.noise_order, 0, 10));
       c.fusion.noise_cutoff_hz = f.number("noise_cutoff_hz", c.fusion.noise_cutoff_hz, 1.0, 1e-9, 1e9);
       c.fusion.drift_removal = parse_drift(f.text("drift_removal", "fit_to_encoder"), "fusion.drift_removal");
-      const YAML::Node dc = f.get("deflection_correction");
-      if (Section::present(dc)) {
-        try {
-          c.deflection_correction = dc.as<bool>();
-        } catch (const YAML::Exception&) {
-          throw ConfigError("fusion.deflection_correction: must be true or false");
-        }
-      }
+      c.deflection_correction = f.boolean("deflection_correction", c.deflection_correction);
       f.finish();
     }
     top.finish();

@@ -299,23 +299,20 @@ FeedforwardParameters RbfIlc::initial(double kv_n_s_per_m, double ka_kg) const {
   return f;
 }
 
-Polynomial RbfIlc::numerator(const Eigen::VectorXd& theta) const {
+Polynomial RbfIlc::combine(const std::vector<Polynomial>& xi, const Eigen::VectorXd& theta) const {
   require(theta.size() == static_cast<Eigen::Index>(n_theta_), "rbf_ilc.theta.size()",
           static_cast<double>(theta.size()), "must equal n_theta = " + std::to_string(n_theta_));
-  Polynomial a = p_.basis.xi_a[0];
-  for (std::size_t i = 1; i <= n_theta_; ++i)
-    a = poly_add(a, poly_scale(p_.basis.xi_a[i], theta(static_cast<Eigen::Index>(i) - 1)));
+  Polynomial p = xi[0];
+  for (std::size_t i = 1; i <= n_theta_; ++i) p = poly_add(p, poly_scale(xi[i], theta(static_cast<Eigen::Index>(i) - 1)));
+  return p;
+}
+
+Polynomial RbfIlc::numerator(const Eigen::VectorXd& theta) const {
+  const Polynomial a = combine(p_.basis.xi_a, theta);
   return a.empty() ? Polynomial{0.0} : a;
 }
 
-Polynomial RbfIlc::denominator(const Eigen::VectorXd& theta) const {
-  require(theta.size() == static_cast<Eigen::Index>(n_theta_), "rbf_ilc.theta.size()",
-          static_cast<double>(theta.size()), "must equal n_theta = " + std::to_string(n_theta_));
-  Polynomial b = p_.basis.xi_b[0];
-  for (std::size_t i = 1; i <= n_theta_; ++i)
-    b = poly_add(b, poly_scale(p_.basis.xi_b[i], theta(static_cast<Eigen::Index>(i) - 1)));
-  return b;
-}
+Polynomial RbfIlc::denominator(const Eigen::VectorXd& theta) const { return combine(p_.basis.xi_b, theta); }
 
 double RbfIlc::pole_modulus(const Eigen::VectorXd& theta) const { return max_root_modulus(denominator(theta)); }
 

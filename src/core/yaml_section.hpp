@@ -19,7 +19,7 @@ namespace poi_motion {
 namespace detail {
 
 //! One mapping of a file: typed reads by key with unit scale and range, and a
-//! check that no key was left unread (the house way of src/core/scenario.cpp).
+//! check that no key was left unread (a typo is an error, not a default).
 class Section {
  public:
   Section(const YAML::Node& node, std::string path) : node_(node), path_(std::move(path)) {
@@ -36,12 +36,11 @@ class Section {
     return has(key) ? node_[key] : YAML::Node();
   }
 
-  //! A number in file units, returned times `scale`; range in file units.
+  //! A number in file units, returned times `scale` (to SI); range in file units.
   double number(const std::string& key, double default_si, double scale, double lo, double hi) {
     const YAML::Node v = get(key);
     if (!present(v)) return default_si;
-    const double x = as_number(v, key_path(key), lo, hi);
-    return x * scale;
+    return as_number(v, key_path(key), lo, hi, true) * scale;
   }
 
   //! A required number (no default).
@@ -49,13 +48,24 @@ class Section {
     const YAML::Node v = get(key);
     if (!present(v)) throw ConfigError(key_path(key) + ": missing (a number in [" + format_value(lo) + ", " +
                                        format_value(hi) + "])");
-    return as_number(v, key_path(key), lo, hi) * scale;
+    return as_number(v, key_path(key), lo, hi, true) * scale;
   }
 
+  //! A whole number in [lo, hi].
   double integer(const std::string& key, double def, double lo, double hi) {
     const double x = number(key, def, 1.0, lo, hi);
     require(x == std::floor(x), key_path(key), x, "must be a whole number");
     return x;
+  }
+
+  bool boolean(const std::string& key, bool def) {
+    const YAML::Node v = get(key);
+    if (!present(v)) return def;
+    try {
+      return v.as<bool>();
+    } catch (const YAML::Exception&) {
+      throw ConfigError(key_path(key) + " = '" + scalar_text(v) + "': must be true or false");
+    }
   }
 
   std::string text(const std::string& key, const std::string& def) {
@@ -65,20 +75,20 @@ class Section {
     return v.as<std::string>();
   }
 
-  std::vector<double> numbers(const std::string& key, bool required, double lo, double hi, std::size_t min_len,
-                              std::size_t max_len) {
+  //! A list of numbers in file units, each returned times `scale`; `def` when absent.
+  std::vector<double> numbers(const std::string& key, const std::vector<double>& def, double scale, double lo,
+                              double hi, std::size_t min_len, std::size_t max_len) {
     const YAML::Node v = get(key);
-    if (!present(v)) {
-      if (required) throw ConfigError(key_path(key) + ": missing (a list of numbers)");
-      return {};
-    }
-    if (!v.IsSequence()) throw ConfigError(key_path(key) + ": must be a list of numbers");
-    require(v.size() >= min_len && v.size() <= max_len, key_path(key) + " (length)", static_cast<double>(v.size()),
-            "must have between " + std::to_string(min_len) + " and " + std::to_string(max_len) + " entries");
-    std::vector<double> out;
-    for (std::size_t i = 0; i < v.size(); ++i)
-      out.push_back(as_number(v[i], key_path(key) + "[" + std::to_string(i) + "]", lo, hi));
-    return out;
+    if (!present(v)) return def;
+    return as_numbers(v, key, scale, lo, hi, min_len, max_len);
+  }
+
+  //! A required list of numbers (no default, no scale).
+  std::vector<double> required_numbers(const std::string& key, double lo, double hi, std::size_t min_len,
+                                       std::size_t max_len) {
+    const YAML::Node v = get(key);
+    if (!present(v)) throw ConfigError(key_path(key) + ": missing (a list of numbers)");
+    return as_numbers(v, key, 1.0, lo, hi, min_len, max_len);
   }
 
   void finish() const {
@@ -101,17 +111,29 @@ class Section {
     return os.str();
   }
 
-  static double as_number(const YAML::Node& v, const std::string& kp, double lo, double hi) {
+  //! `with_range`: name the range in the "not a number" message too.
+  static double as_number(const YAML::Node& v, const std::string& kp, double lo, double hi, bool with_range) {
     double x;
     try {
       x = v.as<double>();
     } catch (const YAML::Exception&) {
-      throw ConfigError(kp + " = '" + scalar_text(v) + "': must be a number in [" + format_value(lo) + ", " +
-                        format_value(hi) + "]");
+      throw ConfigError(kp + " = '" + scalar_text(v) + "': must be a number" +
+                        (with_range ? " in [" + format_value(lo) + ", " + format_value(hi) + "]" : std::string()));
     }
     require(std::isfinite(x) && x >= lo && x <= hi, kp, x,
             "must lie in [" + format_value(lo) + ", " + format_value(hi) + "]");
     return x;
+  }
+
+  std::vector<double> as_numbers(const YAML::Node& v, const std::string& key, double scale, double lo, double hi,
+                                 std::size_t min_len, std::size_t max_len) const {
+    if (!v.IsSequence()) throw ConfigError(key_path(key) + ": must be a list of numbers");
+    require(v.size() >= min_len && v.size() <= max_len, key_path(key) + " (length)", static_cast<double>(v.size()),
+            "must have between " + std::to_string(min_len) + " and " + std::to_string(max_len) + " entries");
+    std::vector<double> out;
+    for (std::size_t i = 0; i < v.size(); ++i)
+      out.push_back(as_number(v[i], key_path(key) + "[" + std::to_string(i) + "]", lo, hi, false) * scale);
+    return out;
   }
 
   YAML::Node node_;

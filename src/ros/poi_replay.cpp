@@ -58,6 +58,7 @@
 #include "poi_motion/experiment/scenario.hpp"
 #include "poi_motion/learning/poi_learning.hpp"
 #include "poi_motion/validation.hpp"
+#include "poi_motion_ros/rbf_ilc_ros.hpp"
 
 using namespace poi_motion;
 
@@ -282,19 +283,7 @@ int run_learning(const std::string& bag_path, const std::map<std::string, std::s
     }
   }
   if (!last) throw std::runtime_error(bag_path + ": no /trial/data messages (record a learning run with record:=true)");
-  TrialSignals s;
-  s.r_m = &last->r_m;
-  s.v_ref_m_per_s = &last->v_ref_m_per_s;
-  s.a_ref_m_per_s2 = &last->a_ref_m_per_s2;
-  s.f_n = &last->f_n;
-  s.y_m = &last->y_m;
-  s.acc_m_per_s2 = &last->acc_m_per_s2;
-  s.z_true_m = last->z_true_m.empty() ? nullptr : &last->z_true_m;
-  FeedforwardParameters p;
-  p.theta = Eigen::Map<const Eigen::VectorXd>(last->theta.data(), static_cast<Eigen::Index>(last->theta.size()));
-  p.kv_n_s_per_m = last->kv_n_s_per_m;
-  p.ka_kg = last->ka_kg;
-  const LearningUpdate u = learner.update(s, p);
+  const LearningUpdate u = learner.update(poi_motion_ros::trial_signals(*last), poi_motion_ros::trial_parameters(*last));
   std::printf("poi_replay: %zu trials in %s; trial %u -> theta for trial %u (%s, J %.4g -> %.4g, minimising %s):\n",
               trials, bag_path.c_str(), last->trial, last->trial + 1, u.status.c_str(), u.cost_initial,
               u.cost_final, to_string(cfg.signal));

@@ -16,9 +16,7 @@
 
 namespace poi_motion_ros {
 
-namespace {
-
-poi_motion::TrialSignals signals_of(const poi_motion::TrialData& d) {
+poi_motion::TrialSignals trial_signals(const poi_motion::TrialData& d) {
   poi_motion::TrialSignals s;
   s.r_m = &d.r_m;
   s.v_ref_m_per_s = &d.v_ref_m_per_s;
@@ -30,15 +28,13 @@ poi_motion::TrialSignals signals_of(const poi_motion::TrialData& d) {
   return s;
 }
 
-poi_motion::FeedforwardParameters params_of(const poi_motion::TrialData& d) {
+poi_motion::FeedforwardParameters trial_parameters(const poi_motion::TrialData& d) {
   poi_motion::FeedforwardParameters p;
   p.theta = Eigen::Map<const Eigen::VectorXd>(d.theta.data(), static_cast<Eigen::Index>(d.theta.size()));
   p.kv_n_s_per_m = d.kv_n_s_per_m;
   p.ka_kg = d.ka_kg;
   return p;
 }
-
-}  // namespace
 
 RbfIlcRos::RbfIlcRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
   try {
@@ -92,7 +88,7 @@ poi_motion::FeedforwardParameters RbfIlcRos::process(const poi_motion::TrialData
   IlcTrialRecord rec;
   rec.data = d;
   const auto t0 = std::chrono::steady_clock::now();
-  rec.update = learner_->update(signals_of(d), params_of(d));
+  rec.update = learner_->update(trial_signals(d), trial_parameters(d));
   rec.update_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   records_.push_back(std::move(rec));
   const IlcTrialRecord& r = records_.back();
@@ -109,7 +105,7 @@ void RbfIlcRos::on_trial(const poi_motion::TrialData::ConstPtr& msg) {
   } catch (const std::exception& e) {
     // Bad trial data: say so and hand back theta_j (the controller keeps going).
     ROS_ERROR("rbf_ilc: trial %u: %s; theta unchanged", msg->trial, e.what());
-    next = params_of(*msg);
+    next = trial_parameters(*msg);
   }
   auto ff = boost::make_shared<poi_motion::FeedforwardParams>();
   ff->header.stamp = ros::Time::now();

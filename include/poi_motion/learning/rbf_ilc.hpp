@@ -314,6 +314,8 @@ class RbfIlc {
                 const std::vector<double>& f_applied, const std::vector<double>& error_m, bool need_m) const;
   PassResult pass(const Trial& t, const Eigen::VectorXd& theta, double kv, double ka, bool normal) const;
   void check_parameters(const FeedforwardParameters& p) const;
+  //! xi[0] + sum_i theta_i xi[i] (eq. 13); throws ConfigError on a wrong theta size.
+  Polynomial combine(const std::vector<Polynomial>& xi, const Eigen::VectorXd& theta) const;
 
   RbfIlcParams p_;
   std::size_t n_theta_ = 0;
