@@ -327,15 +327,20 @@ void RbfIlc::check_parameters(const FeedforwardParameters& p) const {
   require_finite("rbf_ilc.ka_kg", p.ka_kg);
 }
 
+std::size_t RbfIlc::check_reference(const std::vector<double>& r_dot, const std::vector<double>& r_ddot) const {
+  const std::size_t n = r_ddot.size();
+  require(n > static_cast<std::size_t>(p_.advance_samples), "rbf_ilc.r_ddot.size()", static_cast<double>(n),
+          "must be > advance_samples = " + std::to_string(p_.advance_samples));
+  check_signal("r_dot", r_dot, n);
+  check_signal("r_ddot", r_ddot, n);
+  return n;
+}
+
 std::vector<double> RbfIlc::feedforward(const FeedforwardParameters& p, const std::vector<double>& r_dot,
                                         const std::vector<double>& r_ddot) const {
   check_parameters(p);
-  const std::size_t n = r_ddot.size();
+  const std::size_t n = check_reference(r_dot, r_ddot);
   const std::size_t na = static_cast<std::size_t>(p_.advance_samples);
-  require(n > na, "rbf_ilc.r_ddot.size()", static_cast<double>(n),
-          "must be > advance_samples = " + std::to_string(na));
-  check_signal("r_dot", r_dot, n);
-  check_signal("r_ddot", r_ddot, n);
   const double pm = pole_modulus(p.theta);
   require(pm < p_.max_pole_modulus, "rbf_ilc.theta", pm,
           "max root modulus of B(theta) must be < max_pole_modulus = " + format_value(p_.max_pole_modulus) +
@@ -349,12 +354,8 @@ std::vector<double> RbfIlc::feedforward(const FeedforwardParameters& p, const st
 RbfIlc::Trial RbfIlc::prepare(const std::vector<double>& r_dot, const std::vector<double>& r_ddot,
                               const std::vector<double>& f_applied, const std::vector<double>& error_m,
                               bool need_m) const {
-  const std::size_t n = r_ddot.size();
+  const std::size_t n = check_reference(r_dot, r_ddot);
   const std::size_t na = static_cast<std::size_t>(p_.advance_samples);
-  require(n > na, "rbf_ilc.r_ddot.size()", static_cast<double>(n),
-          "must be > advance_samples = " + std::to_string(na));
-  check_signal("r_dot", r_dot, n);
-  check_signal("r_ddot", r_ddot, n);
   check_signal("f_applied", f_applied, n);
   check_signal("error_m", error_m, n);
 

@@ -314,6 +314,8 @@ class RbfIlc {
                 const std::vector<double>& f_applied, const std::vector<double>& error_m, bool need_m) const;
   PassResult pass(const Trial& t, const Eigen::VectorXd& theta, double kv, double ka, bool normal) const;
   void check_parameters(const FeedforwardParameters& p) const;
+  //! Checks r', r'' (finite, equal lengths N > advance_samples); returns N.
+  std::size_t check_reference(const std::vector<double>& r_dot, const std::vector<double>& r_ddot) const;
   //! xi[0] + sum_i theta_i xi[i] (eq. 13); throws ConfigError on a wrong theta size.
   Polynomial combine(const std::vector<Polynomial>& xi, const Eigen::VectorXd& theta) const;
 
