@@ -213,3 +213,17 @@ include(cmake/identification.cmake)
 include(cmake/poi_learn.cmake)
 include(cmake/sweep.cmake)
 include(cmake/report.cmake)
+
+# ---------------------------------------------------------------------------
+# Every test has a timeout, so a hang fails CI instead of blocking it.  The
+# longest test takes ~20 s on 2 cores; a test without its own TIMEOUT gets
+# 300 s (about 15x).  Tests that set one (test_sweep) keep theirs.
+if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
+  get_property(poi_all_tests DIRECTORY PROPERTY TESTS)
+  foreach(t IN LISTS poi_all_tests)
+    get_test_property(${t} TIMEOUT poi_timeout)
+    if(NOT poi_timeout)
+      set_tests_properties(${t} PROPERTIES TIMEOUT 300)
+    endif()
+  endforeach()
+endif()

@@ -129,14 +129,13 @@ TEST(BasisIlcLifted, IsLinearInTheBasis) {
 // still be the linear J psi of the header: the clamps belong to the real
 // loop, not to the lifted model.
 //
-// FAILS at the time of writing: BasisFunctionIlc::lifted_response
-// (src/core/basis_ilc.cpp) simulates each column with Pid(gains_, h) and
-// therefore with the configured output and integral clamps; the jerk column
-// saturates the simulated PID and Phi(:, 0) comes out about 6x the linear
-// response (norm 7.9e-2 instead of 1.3e-2), which is what stalls the
-// learning in ConvergesToPlantParameters below.  Both pass once the lifted
-// simulation runs the PID without clamps (integral and output limits set to
-// +-DBL_MAX on a copy of the gains).
+// A regression guard: lifted_response once simulated each column with the
+// configured output and integral clamps, so the jerk column saturated the
+// simulated PID and Phi(:, 0) came out about 6x the linear response (norm
+// 7.9e-2 instead of 1.3e-2), which stalled the learning in
+// ConvergesToPlantParameters below.  The lifted simulation now runs the PID
+// without clamps (integral and output limits at +-DBL_MAX on a copy of the
+// gains).
 std::vector<Psi> configured_move_basis(int N) {
   const JerkLimitedTrajectory traj = JerkLimitedTrajectory::plan(0.0, 220e-6, JerkLimits{0.04, 8.0, 8000.0});
   std::vector<Psi> psi;
@@ -239,10 +238,10 @@ void check_learning_converges(const PidGains& ilc_gains) {
   EXPECT_EQ(th(3), 0.0);
 }
 
-// As specified: the ILC is built with the loop's own (clamped) gains.
-// FAILS at the time of writing (theta = [9.4e-5, 3.97, 0.34, 0, -533, 0.48]
-// after 4 trials: k_v is 0.34 instead of ~40) because of the clamping in
-// lifted_response, see ConfiguredLimitsDoNotClipTheLiftedModel.
+// As specified: the ILC is built with the loop's own (clamped) gains.  With
+// the clamps leaking into lifted_response (see
+// ConfiguredLimitsDoNotClipTheLiftedModel) this learned theta = [9.4e-5,
+// 3.97, 0.34, 0, -533, 0.48] after 4 trials, k_v 0.34 instead of ~40.
 TEST(BasisIlcLearning, ConvergesToPlantParameters) { check_learning_converges(axis_gains()); }
 
 // The same learning with the lifted model built from the unclamped gains

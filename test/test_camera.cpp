@@ -17,7 +17,6 @@
 
 #include <algorithm>
 #include <atomic>
-#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -877,25 +876,39 @@ TEST(CameraAllocations, CounterSeesAllocations) {
   EXPECT_GE(g_allocations.load(), 1);  // cv::Mat allocates its UMatData with operator new
 }
 
-TEST(CameraTiming, RenderTime256) {
-  const CameraParams p;  // defaults: 256 x 256, blur 1 px, illumination, shot + read noise
-  CameraRenderer cam(p);
-  Rng rng(1);
-  cv::Mat out;
-  const int frames = 200;
-  std::vector<SceneDie> dies{SceneDie{0.0, 7e-6, 1e-6}};
-  for (int k = 0; k < 10; ++k) cam.render(dies, rng, out);
-  const auto t0 = std::chrono::steady_clock::now();
-  for (int k = 0; k < frames; ++k) {
-    dies[0].x_start_m = 1e-7 * k;
-    dies[0].x_end_m = 1e-7 * k + 7e-6;
-    cam.render(dies, rng, out);
+// GIVEN the default 256 x 256 camera (blur 1 px, exposure 50 us, uneven
+// illumination) with the noise off, a row of dies at the 220 um pitch moving
+// 0.04 m/s (0.57 px of motion blur) at three sub-pixel positions WHEN a frame
+// is rendered THEN every pixel is the independent reference (pixel- and
+// exposure-integrated blurred coverage by quadrature, times the illumination
+// map written from its documented formula, camera.hpp) rounded: within half a
+// grey level.  (The render time this test once printed belongs to a
+// benchmark: bench_vision's RENDER rows.)
+TEST(CameraDefaults, Frame256WithNeighboursAndLightIsTheReference) {
+  CameraParams p;
+  p.read_noise_grey = 0.0;
+  p.electrons_per_grey = 0.0;
+  ASSERT_EQ(p.width_px, 256);
+  ASSERT_GT(p.illumination_falloff, 0.0);
+  ASSERT_NE(p.illumination_gradient, 0.0);
+  const double hw = 0.5 * p.width_px, hh = 0.5 * p.height_px, corner2 = hw * hw + hh * hh;
+  cv::Mat g(p.height_px, p.width_px, CV_64F);
+  for (int r = 0; r < p.height_px; ++r) {
+    for (int c = 0; c < p.width_px; ++c) {
+      const double x = c + 0.5 - hw, y = r + 0.5 - hh;
+      g.at<double>(r, c) =
+          (1.0 + p.illumination_gradient * x / hw) * (1.0 - p.illumination_falloff * (x * x + y * y) / corner2);
+    }
   }
-  const auto t1 = std::chrono::steady_clock::now();
-  const double ms = std::chrono::duration<double, std::milli>(t1 - t0).count() / frames;
-  std::printf("[ measured ] render time 256x256 (defaults, one die moving 2 px): mean %.3f ms over %d frames\n", ms,
-              frames);
-  EXPECT_EQ(out.rows, 256);
+  const double pitch_px = 220e-6 / p.pixel_m, blur_px = 0.04 * p.exposure_s / p.pixel_m;
+  for (double centre : {128.0, 128.37, 127.81}) {
+    std::vector<PxDie> dies;
+    for (int j = -2; j <= 2; ++j) {
+      dies.push_back({centre + j * pitch_px - 0.5 * blur_px, centre + j * pitch_px + 0.5 * blur_px, 128.2});
+    }
+    const cv::Mat ref = ref_intensity(p, dies).mul(g);
+    EXPECT_LE(max_abs_diff(render(p, to_scene(p, dies)), ref), 0.5 + 1e-6) << "centre " << centre << " px";
+  }
 }
 
 }  // namespace

@@ -3,7 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <algorithm>
 #include <cstdlib>
+#include <random>
 #include <fstream>
 #include <sstream>
 #include <string>
@@ -143,6 +145,72 @@ TEST(ClosedLoop, FollowsADieThatSlips) {
   for (int d : {0, 1, 3, 4}) EXPECT_LT(on.dies[static_cast<std::size_t>(d)].sse_m, 1.6e-6) << "die " << d + 1;
 }
 
+// GIVEN the four shipped scenarios and 200 seeds each, no die slipping WHEN
+// the loop runs THEN the CUSUM slip detector raises no more alarms than its
+// design allows: an independent oracle runs the same two-sided CUSUM
+// (allowance 0.5, threshold 8, clip 3, restarted at every die) on white
+// N(0, 1) innovations, as a consistent filter's normalised innovations are,
+// over as many frames per die as the loop fuses; the loop's alarm count must
+// stay under the Poisson 99.9 % quantile of the oracle's expectation.  (Seen:
+// 2 alarms in 4000 dies, all at h_vision = 1 ms; the oracle expects 7.5, 3.8e-3
+// per 50-frame die and none in 6 frames.)  An over-confident filter (innovation
+// sigma too small) alarms far more often.
+TEST(ClosedLoop, SlipDetectorIsSilentOnDiesThatDoNotSlip) {
+  auto oracle_alarms_per_die = [](int frames, std::uint64_t seed) {
+    std::mt19937_64 rng(seed);
+    std::normal_distribution<double> g(0.0, 1.0);
+    const int dies = 200000;
+    int alarms = 0;
+    for (int d = 0; d < dies; ++d) {
+      double pos = 0.0, neg = 0.0;
+      for (int k = 0; k < frames; ++k) {
+        const double n = std::clamp(g(rng), -3.0, 3.0);
+        pos = std::max(0.0, pos + n - 0.5);
+        neg = std::max(0.0, neg - n - 0.5);
+        if (pos > 8.0 || neg > 8.0) {
+          ++alarms;
+          pos = neg = 0.0;
+        }
+      }
+    }
+    return static_cast<double>(alarms) / dies;
+  };
+  double expected = 0.0;
+  std::uint64_t alarms = 0, dies = 0;
+  for (const char* cfg : {"scenario1_hv1", "scenario1_hv8", "scenario2_hv1", "scenario2_hv8"}) {
+    const Scenario sc = load_scenario(kConfig + cfg + ".yaml");
+    ASSERT_TRUE(sc.slips.empty()) << cfg;
+    std::uint64_t cfg_alarms = 0, frames = 0, cfg_dies = 0;
+    for (std::uint64_t seed = 1; seed <= 200; ++seed) {
+      const RunResult r = run(sc, seed);
+      cfg_alarms += r.diagnostics.slip_alarms;
+      frames += r.diagnostics.frames_fused + r.diagnostics.frames_gated;
+      cfg_dies += r.dies.size();
+    }
+    const int per_die = static_cast<int>(std::lround(static_cast<double>(frames) / static_cast<double>(cfg_dies)));
+    const double p = oracle_alarms_per_die(per_die, 42);
+    std::printf("[ measured ] %s: %llu slip alarms in %llu dies (%d frames each); white-innovation oracle %.2e "
+                "per die\n",
+                cfg, static_cast<unsigned long long>(cfg_alarms), static_cast<unsigned long long>(cfg_dies), per_die,
+                p);
+    expected += p * static_cast<double>(cfg_dies);
+    alarms += cfg_alarms;
+    dies += cfg_dies;
+  }
+  // Poisson 99.9 % quantile of the expected count.
+  double cdf = 0.0, term = std::exp(-expected);
+  std::uint64_t q = 0;
+  for (; q < 10000; ++q) {
+    cdf += term;
+    if (cdf >= 0.999) break;
+    term *= expected / static_cast<double>(q + 1);
+  }
+  std::printf("[ measured ] %llu alarms in %llu dies; oracle expects %.2f, 99.9 %% quantile %llu\n",
+              static_cast<unsigned long long>(alarms), static_cast<unsigned long long>(dies), expected,
+              static_cast<unsigned long long>(q));
+  EXPECT_LE(alarms, q);
+}
+
 // Started from zero, the ILC learns the mass and damping from die 1 and
 // shrinks the tracking error of the following moves.
 TEST(ClosedLoop, IlcLearnsBetweenIterations) {
@@ -176,28 +244,50 @@ TEST(ClosedLoop, IlcLearnsBetweenIterations) {
 // The ILC driven by the RTS-smoothed die position of each finished iteration
 // (ilc.error_source = smoothed) learns from a zero start as the filter-driven
 // one does; on this rigid table it gains nothing (the error it sees is the
-// offset's, which no feedforward removes), but it must not lose the dies.
-// (200 seeds, poi_run: SSE and MAE means equal to 0.01 um, ST median 2-4 ms
-// longer at h_vision = 1 ms.)
+// offset's, which no feedforward removes), but it must not lose the dies:
+// over 200 paired seeds the per-die SSE and MAE means equal the filter-driven
+// ILC's to 0.01 um (the README's claim).
 TEST(ClosedLoop, IlcFromTheSmoothedDieEstimate) {
   Scenario sc = load_scenario(kConfig + "scenario1_hv1.yaml");
   sc.ilc.initial_from_model = false;
+  Scenario ss = sc;
+  ss.ilc.error_source = IlcErrorSource::kSmoothed;
   const RunResult f = run(sc, 1, false);
-  sc.ilc.error_source = IlcErrorSource::kSmoothed;
-  const RunResult s = run(sc, 1, false);
+  const RunResult s = run(ss, 1, false);
   ASSERT_EQ(s.theta.size(), 5u);
   // The smoothed error also holds the offset the reference was planned
   // without (it is known only from the whole iteration's frames), which the
   // mass term partly absorbs: m within 15 % (the filter-driven one: 2 %).
   EXPECT_NEAR(s.theta[4](1), sc.plant.mass_kg, 0.15 * sc.plant.mass_kg);
   EXPECT_NE(s.theta[2](1), f.theta[2](1));  // it did use another error
-  for (std::size_t d = 0; d < s.dies.size(); ++d) {
-    std::printf("[ measured ] die %zu: SSE %.3f um (filter-driven ILC %.3f um), MAE %.3f um (%.3f), theta m %.4f kg "
-                "(%.4f)\n",
-                d + 1, s.dies[d].sse_m * 1e6, f.dies[d].sse_m * 1e6, s.dies[d].mae_m * 1e6, f.dies[d].mae_m * 1e6,
-                s.theta[d](1), f.theta[d](1));
-    EXPECT_LT(s.dies[d].sse_m, 2e-6);
-    EXPECT_NEAR(s.dies[d].mae_m, f.dies[d].mae_m, 0.5e-6);
+
+  // Paired seeds: the same noise drives both, so the difference of the means
+  // is resolved far below the spread of either.
+  const int seeds = 200;
+  const std::size_t dies = f.dies.size();
+  std::vector<double> d_sse(dies, 0.0), d_mae(dies, 0.0), d2_sse(dies, 0.0), d2_mae(dies, 0.0);
+  for (int seed = 1; seed <= seeds; ++seed) {
+    const RunResult a = run(sc, static_cast<std::uint64_t>(seed)), b = run(ss, static_cast<std::uint64_t>(seed));
+    for (std::size_t d = 0; d < dies; ++d) {
+      ASSERT_LT(b.dies[d].sse_m, 2e-6) << "seed " << seed << " die " << d + 1;
+      const double ds = b.dies[d].sse_m - a.dies[d].sse_m, dm = b.dies[d].mae_m - a.dies[d].mae_m;
+      d_sse[d] += ds / seeds;
+      d_mae[d] += dm / seeds;
+      d2_sse[d] += ds * ds / seeds;
+      d2_mae[d] += dm * dm / seeds;
+    }
+  }
+  for (std::size_t d = 0; d < dies; ++d) {
+    const double se_sse = std::sqrt((d2_sse[d] - d_sse[d] * d_sse[d]) / (seeds - 1));
+    const double se_mae = std::sqrt((d2_mae[d] - d_mae[d] * d_mae[d]) / (seeds - 1));
+    std::printf("[ measured ] die %zu, %d seeds: smoothed - filter-driven ILC: SSE mean %+.5f um (paired sd %.5f), "
+                "MAE mean %+.5f um (paired sd %.5f)\n",
+                d + 1, seeds, d_sse[d] * 1e6, se_sse * 1e6, d_mae[d] * 1e6, se_mae * 1e6);
+    // Measured: |SSE mean difference| <= 6e-5 um (paired sd <= 1e-4 um, so a
+    // standard error of 7e-6 um), MAE <= 5e-6 um.  The limit 0.001 um is
+    // ~15x the worst measured mean and 10x inside the README's 0.01 um.
+    EXPECT_LE(std::fabs(d_sse[d]), 0.001e-6) << "die " << d + 1;
+    EXPECT_LE(std::fabs(d_mae[d]), 0.001e-6) << "die " << d + 1;
   }
   EXPECT_NE(config_error_of("ilc: {error_source: camera}").find("ilc.error_source = 'camera'"), std::string::npos);
 }
@@ -211,9 +301,16 @@ TEST(ClosedLoop, FullMachineLocalisesEveryFrame) {
   const RunResult a = run(sc, 3, true), b = run(sc, 3, false);
   EXPECT_EQ(a.vision_status[static_cast<std::size_t>(DieStatus::kFound)], 250u);
   EXPECT_GE(a.diagnostics.frames_fused, 245u);
+  // Limits from 30 seeds of this scenario on the full machine (poi_run
+  // config/scenario1_hv1.yaml --machine full --seeds 30): SSE p95 0.014-0.019
+  // um on every die; MAE p95 0.367 um on die 1 (its offset is unknown until
+  // the first frame) and 0.103-0.108 um on the others.  A single run above
+  // ~1.6x the worst p95 is far out of the distribution (this one: SSE
+  // 0.004-0.011 um, MAE 0.36 and 0.09-0.11 um); the exact numbers of seed 1
+  // are the golden file's business.
   for (std::size_t d = 0; d < a.dies.size(); ++d) {
-    EXPECT_LT(a.dies[d].sse_m, 0.2e-6) << "die " << d + 1;
-    EXPECT_LT(a.dies[d].mae_m, 0.5e-6) << "die " << d + 1;
+    EXPECT_LT(a.dies[d].sse_m, 0.03e-6) << "die " << d + 1;
+    EXPECT_LT(a.dies[d].mae_m, d == 0 ? 0.45e-6 : 0.13e-6) << "die " << d + 1;
     EXPECT_EQ(a.dies[d].sse_m, b.dies[d].sse_m) << "same seed, same numbers";
   }
   expect_finite(a);
@@ -232,17 +329,40 @@ TEST(ClosedLoop, FullMachineWithFrictionAndFlexibleTable) {
 }
 
 // Golden per-die numbers: any change in the numbers of the closed loop shows
-// here.  Regenerate with POI_MOTION_UPDATE_GOLDEN=1 after a deliberate change.
-TEST(ClosedLoop, GoldenPerDieMetrics) {
-  const std::string golden = std::string(POI_MOTION_SOURCE_DIR) + "/test/golden/closed_loop_metrics.csv";
+// here, for one seed of each shipped scenario on each machine.  Per die:
+// SSE, MAE, ST (-1 = never settled) and a digest of the die's series, sums
+// that no cancellation can hide: sum |z_hat|, sum k |z_hat| (k the tick in
+// the die: a shift in time changes it), sum |u|, sum (z_hat - z_true)^2 and
+// sum |vision| over the frames.  All are compared to 1e-9 relative (the runs
+// are deterministic; the only slack is the 12 printed digits).  Regenerate
+// with POI_MOTION_UPDATE_GOLDEN=1 after a deliberate change, and say why in
+// the commit.
+void check_golden(Machine machine, const std::string& file) {
+  const std::string golden = std::string(POI_MOTION_SOURCE_DIR) + "/test/golden/" + file;
   std::ostringstream now;
   now.precision(12);
-  now << "config,die,sse_m,mae_m,st_s\n";
+  now << "config,die,sse_m,mae_m,st_s,sum_abs_z_hat_m,sum_k_abs_z_hat_m,sum_abs_u_n,sum_sq_est_err_m2,"
+         "sum_abs_vision_m,frames_fused\n";
   for (const char* cfg : {"scenario1_hv1", "scenario1_hv8", "scenario2_hv1", "scenario2_hv8"}) {
-    const RunResult r = run(load_scenario(kConfig + cfg + ".yaml"));
+    Scenario sc = load_scenario(kConfig + cfg + ".yaml");
+    sc.set_machine(machine);
+    const RunResult r = run(sc, 1, true);
+    ASSERT_FALSE(r.series.empty());
     for (const DieMetrics& m : r.dies) {
+      double s_z = 0.0, s_kz = 0.0, s_u = 0.0, s_e = 0.0, s_v = 0.0;
+      int k = 0;
+      for (const TickRecord& t : r.series) {
+        if (t.die != m.die) continue;
+        ASSERT_TRUE(std::isfinite(t.z_hat_m) && std::isfinite(t.u_n)) << cfg << " t=" << t.t_s;
+        s_z += std::fabs(t.z_hat_m);
+        s_kz += static_cast<double>(k++) * std::fabs(t.z_hat_m);
+        s_u += std::fabs(t.u_n);
+        s_e += (t.z_hat_m - t.z_true_m) * (t.z_hat_m - t.z_true_m);
+        if (std::isfinite(t.vision_m)) s_v += std::fabs(t.vision_m);
+      }
+      ASSERT_GT(k, 0) << cfg << " die " << m.die << ": no ticks in the series";
       now << cfg << ',' << m.die << ',' << m.sse_m << ',' << m.mae_m << ',' << (std::isnan(m.st_s) ? -1.0 : m.st_s)
-          << '\n';
+          << ',' << s_z << ',' << s_kz << ',' << s_u << ',' << s_e << ',' << s_v << ',' << m.frames_fused << '\n';
     }
   }
   if (std::getenv("POI_MOTION_UPDATE_GOLDEN")) {
@@ -250,26 +370,36 @@ TEST(ClosedLoop, GoldenPerDieMetrics) {
     GTEST_SKIP() << "golden file rewritten: " << golden;
   }
   std::ifstream f(golden);
-  ASSERT_TRUE(f.good()) << "missing " << golden;
+  ASSERT_TRUE(f.good()) << "missing " << golden << " (POI_MOTION_UPDATE_GOLDEN=1 writes it)";
   std::stringstream want;
   want << f.rdbuf();
   std::istringstream a(want.str()), b(now.str());
   std::string la, lb;
   int line = 0;
   while (std::getline(a, la)) {
-    ASSERT_TRUE(static_cast<bool>(std::getline(b, lb))) << "fewer rows than the golden file";
+    ASSERT_TRUE(static_cast<bool>(std::getline(b, lb))) << "fewer rows than the golden file " << golden;
     ++line;
-    if (line == 1) continue;
+    if (line == 1) {
+      ASSERT_EQ(la, lb) << "the golden file's columns differ: regenerate it";
+      continue;
+    }
     std::istringstream sa(la), sb(lb);
     std::string fa, fb;
     int col = 0;
     while (std::getline(sa, fa, ',') && std::getline(sb, fb, ',')) {
       if (col++ < 2) {
-        EXPECT_EQ(fa, fb) << "line " << line;
+        EXPECT_EQ(fa, fb) << file << " line " << line;
         continue;
       }
       const double va = std::stod(fa), vb = std::stod(fb);
-      EXPECT_NEAR(vb, va, 1e-9 * std::max(1e-6, std::fabs(va))) << "line " << line << " column " << col << ": " << lb;
+      EXPECT_NEAR(vb, va, 1e-9 * std::max(1e-15, std::fabs(va)))
+          << file << " line " << line << " column " << col << ": " << lb;
     }
   }
+  EXPECT_FALSE(static_cast<bool>(std::getline(b, lb))) << "more rows than the golden file " << golden;
 }
+
+TEST(ClosedLoop, GoldenPerDieMetrics) { check_golden(Machine::kSynthetic, "closed_loop_metrics.csv"); }
+
+// The main experiment's machine: ODE table, rendered frames, localiser.
+TEST(ClosedLoop, GoldenPerDieMetricsFullMachine) { check_golden(Machine::kFull, "full_machine_metrics.csv"); }

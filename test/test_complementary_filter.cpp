@@ -155,18 +155,67 @@ ComplementaryFilterParams default_params() {
   return p;
 }
 
-TEST(ComplementaryPair, SumsToOneInTheTimeDomain) {
+// The closed-form digital Butterworth magnitudes (seed eq. B.1 with the
+// bilinear prewarping), written here from the formula and not from the
+// library's design: |L|^2 = 1 / (1 + w'^2n), |H|^2 = 1 / (1 + w'^-2n),
+// w' = tan(pi f h) / tan(pi f_c h).
+double closed_form_lp_power(double f_hz, double fc_hz, int order, double h) {
+  const double w = std::tan(kPi * f_hz * h) / std::tan(kPi * fc_hz * h);
+  return 1.0 / (1.0 + std::pow(w, 2.0 * order));
+}
+double closed_form_hp_power(double f_hz, double fc_hz, int order, double h) {
+  if (f_hz == 0.0) return 0.0;
+  const double w = std::tan(kPi * f_hz * h) / std::tan(kPi * fc_hz * h);
+  return 1.0 / (1.0 + std::pow(w, -2.0 * order));
+}
+
+// Both halves of the pair, each measured on its own output, against the
+// closed-form magnitudes; their sum is then one because the two formulas sum
+// to one, not because high_pass is defined as x - low_pass.  A sum of three
+// sines (below, at and above the cross-over) goes through each filter and the
+// amplitude of each sine is fitted by least squares over the middle 2 s
+// (the sines are orthogonal over a whole number of periods there).  The edge
+// transients of the odd padding decay as exp(-2 pi f_c sin(pi / 2n) t), the
+// slowest pole of order n = 10 in 0.1 s, so 3 s at each end leaves them below
+// 1e-12 (with 0.5 s they were 1e-7 at n = 10).  What remains is rounding in
+// 64000 samples of a 10-section cascade and in the fit: measured worst 6e-13
+// over the orders (printed below); the limit 1e-11 is about 16x that.
+TEST(ComplementaryPair, EachHalfHasTheClosedFormButterworthMagnitude) {
+  const double h = 1.25e-4, fc = 20.0;
+  const std::size_t n = 64000;  // 8 s
+  const double freqs[] = {5.0, 20.0, 60.0};
+  double worst = 0.0;
   for (int order : {1, 2, 3, 5, 8, 10}) {
     ComplementaryFilterParams p = default_params();
     p.order = order;
     const ComplementaryFilter cf(p);
-    const std::vector<double> x = random_signal(5000, 100 + static_cast<unsigned>(order));
+    std::vector<double> x(n, 0.0);
+    for (std::size_t k = 0; k < n; ++k) {
+      for (double f : freqs) x[k] += std::sin(2.0 * kPi * f * h * static_cast<double>(k));
+    }
     const std::vector<double> lp = cf.low_pass(x);
     const std::vector<double> hp = cf.high_pass(x);
-    double err = 0.0;
-    for (std::size_t k = 0; k < x.size(); ++k) err = std::max(err, std::fabs(lp[k] + hp[k] - x[k]));
-    EXPECT_LE(err, 1e-12 * max_abs(x)) << "order " << order;
+    for (double f : freqs) {
+      double amp[2];
+      for (int which = 0; which < 2; ++which) {
+        const std::vector<double>& y = which == 0 ? lp : hp;
+        double c_sin = 0.0, c_cos = 0.0;
+        for (std::size_t k = 24000; k < 40000; ++k) {
+          const double ph = 2.0 * kPi * f * h * static_cast<double>(k);
+          c_sin += y[k] * std::sin(ph);
+          c_cos += y[k] * std::cos(ph);
+        }
+        amp[which] = std::hypot(c_sin, c_cos) * 2.0 / 16000.0;
+      }
+      const double want_lp = closed_form_lp_power(f, fc, order, h);
+      const double want_hp = closed_form_hp_power(f, fc, order, h);
+      EXPECT_NEAR(amp[0], want_lp, 1e-11) << "LP order " << order << " at " << f << " Hz";
+      EXPECT_NEAR(amp[1], want_hp, 1e-11) << "HP order " << order << " at " << f << " Hz";
+      EXPECT_NEAR(amp[0] + amp[1], 1.0, 2e-11) << "order " << order << " at " << f << " Hz";
+      worst = std::max({worst, std::fabs(amp[0] - want_lp), std::fabs(amp[1] - want_hp)});
+    }
   }
+  std::printf("[ measured ] pair magnitudes against the closed form: worst %.2g\n", worst);
 }
 
 TEST(ComplementaryPair, ZeroPhaseButterworthPairIsPowerComplementary) {
@@ -199,7 +248,10 @@ TEST(ComplementaryPair, ZeroPhaseButterworthPairIsPowerComplementary) {
   }
   const ComplementaryFilter cf(default_params());
   for (double f : {0.0, 1.0, 20.0, 150.0, 3999.0}) {
-    EXPECT_DOUBLE_EQ(cf.low_pass_gain(f) + cf.high_pass_gain(f), 1.0);
+    // Each gain on its own: against the closed-form magnitudes, and the
+    // high-pass one against the response of the Butterworth high-pass design.
+    EXPECT_NEAR(cf.low_pass_gain(f), closed_form_lp_power(f, 20.0, 3, 1.25e-4), 1e-12) << f;
+    EXPECT_NEAR(cf.high_pass_gain(f), closed_form_hp_power(f, 20.0, 3, 1.25e-4), 1e-12) << f;
     const double hp = std::norm(sos_response(cf.high_pass_sos(), f, 8000.0));
     EXPECT_NEAR(cf.high_pass_gain(f), hp, 1e-12) << f;
   }

@@ -505,37 +505,44 @@ TEST(FlexibleFit, TwoMassFitMatchesTheMeasuredFrfsAndRecoversTheParameters) {
   // Parameters against the simulator's, as a check only (the fit reads the FRFs alone).
   const TwoMassParams& p = fit.params;
   const TwoMassParams& lin = fit.linear_params;
+  // The README's claim: masses and stiffness within 0.004 %, the dampings
+  // (which the FRF shows only near the resonance and at low frequency, where
+  // the multisine's lines are few) within 0.25 %.  The measurement is seeded,
+  // so these are fixed numbers, not draws; each limit is about 2.5x its
+  // measured error (measured: m_t +0.003 %, c_t +0.247 %, m_p +0.001 %,
+  // k +0.004 %, c -0.014 %, f_r +0.001 %), tight enough that a fit that lost
+  // a digit fails.
   struct Row {
     const char* name;
-    double fitted, linear, truth;
+    double fitted, linear, truth, limit;
   };
-  const Row rows[] = {{"table_mass_kg", p.table_mass_kg, lin.table_mass_kg, truth.table_mass_kg},
+  const Row rows[] = {{"table_mass_kg", p.table_mass_kg, lin.table_mass_kg, truth.table_mass_kg, 1e-4},
                       {"table_damping_n_s_per_m", p.table_damping_n_s_per_m, lin.table_damping_n_s_per_m,
-                       truth.table_damping_n_s_per_m},
-                      {"poi_mass_kg", p.poi_mass_kg, lin.poi_mass_kg, truth.poi_mass_kg},
+                       truth.table_damping_n_s_per_m, 6e-3},
+                      {"poi_mass_kg", p.poi_mass_kg, lin.poi_mass_kg, truth.poi_mass_kg, 1e-4},
                       {"poi_stiffness_n_per_m", p.poi_stiffness_n_per_m, lin.poi_stiffness_n_per_m,
-                       truth.poi_stiffness_n_per_m},
+                       truth.poi_stiffness_n_per_m, 1e-4},
                       {"poi_damping_n_s_per_m", p.poi_damping_n_s_per_m, lin.poi_damping_n_s_per_m,
-                       truth.poi_damping_n_s_per_m},
-                      {"resonance_hz", p.resonance_hz(), lin.resonance_hz(), truth.resonance_hz()}};
+                       truth.poi_damping_n_s_per_m, 4e-4},
+                      {"resonance_hz", p.resonance_hz(), lin.resonance_hz(), truth.resonance_hz(), 3e-5}};
   for (const Row& r : rows) {
-    std::printf("[ measured ]   %-24s fitted %.6g (%+.3f %%), linear step %.6g (%+.2f %%), true %.6g\n", r.name,
+    std::printf("[ measured ]   %-24s fitted %.6g (%+.4f %%), linear step %.6g (%+.2f %%), true %.6g\n", r.name,
                 r.fitted, 100.0 * (r.fitted / r.truth - 1.0), r.linear, 100.0 * (r.linear / r.truth - 1.0), r.truth);
-    EXPECT_NEAR(r.fitted / r.truth, 1.0, 0.02) << r.name;
+    EXPECT_NEAR(r.fitted / r.truth, 1.0, r.limit) << r.name;
   }
 
   // Noise-free: the fit is limited by the ODE only.
   const FlexibleFrfMeasurement& c = clean_measurement();
   const TwoMassFit cf = fit_two_mass(c.encoder, c.accelerometer, h);
   double worst = 0.0;
-  for (const Row& r : {Row{"m_t", cf.params.table_mass_kg, 0, truth.table_mass_kg},
-                       Row{"c_t", cf.params.table_damping_n_s_per_m, 0, truth.table_damping_n_s_per_m},
-                       Row{"m_p", cf.params.poi_mass_kg, 0, truth.poi_mass_kg},
-                       Row{"k", cf.params.poi_stiffness_n_per_m, 0, truth.poi_stiffness_n_per_m},
-                       Row{"c", cf.params.poi_damping_n_s_per_m, 0, truth.poi_damping_n_s_per_m}})
+  for (const Row& r : {Row{"m_t", cf.params.table_mass_kg, 0, truth.table_mass_kg, 0},
+                       Row{"c_t", cf.params.table_damping_n_s_per_m, 0, truth.table_damping_n_s_per_m, 0},
+                       Row{"m_p", cf.params.poi_mass_kg, 0, truth.poi_mass_kg, 0},
+                       Row{"k", cf.params.poi_stiffness_n_per_m, 0, truth.poi_stiffness_n_per_m, 0},
+                       Row{"c", cf.params.poi_damping_n_s_per_m, 0, truth.poi_damping_n_s_per_m, 0}})
     worst = std::max(worst, std::fabs(r.fitted / r.truth - 1.0));
   std::printf("[ measured ] two-mass fit, noise-free: worst parameter error %.2e\n", worst);
-  EXPECT_LT(worst, 2e-3);
+  EXPECT_LT(worst, 4e-4);  // measured 1.35e-4 (the ODE's discretisation), about 3x
 }
 
 TEST(FlexibleFit, GenericRationalFitOfTheMeasuredEncoderFrf) {

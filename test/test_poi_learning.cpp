@@ -188,6 +188,74 @@ TEST(PoiLearning, DeflectionCorrectionReachesTheTrueOptimum) {
   EXPECT_LT(last[0] / last[1], 1.02);
 }
 
+// Monotone learning in every shipped configuration, not only the one the
+// ROS test runs (n_theta = 5, fused).  For each learning file, method and
+// error signal, six trials: the error the learning is judged by (the true
+// POI error when the fused or the true error is minimised; the encoder error
+// when the encoder's is) never rises more than 1 % above the previous trial's
+// and ends below a limit set from the measured final / first ratio.
+// Measured (seeded, so fixed numbers): after the first update each case sits
+// at its noise floor, where consecutive trials differ by at most 0.4 % (n5
+// fused); the 1 % is the ROS test's rule, 2.5x that.  The final ratios,
+// each limit about 1.2x its measured value: encoder 0.528, n5 fused 0.146,
+// n5 true 0.138, n9 fused 0.094, n9 true 0.081, corrected 0.081, polynomial
+// 0.984 (B = 1 cannot cancel the resonance), norm-optimal 0.094.
+struct MonotoneCase {
+  const char* file;
+  LearningMethod method;
+  LearningSignal signal;
+  double final_ratio_max;
+};
+
+TEST(PoiLearning, EveryShippedConfigurationLearnsMonotonically) {
+  const MonotoneCase cases[] = {
+      {"flexible_learning.yaml", LearningMethod::kRbf, LearningSignal::kEncoder, 0.63},
+      {"flexible_learning.yaml", LearningMethod::kRbf, LearningSignal::kFused, 0.18},
+      {"flexible_learning.yaml", LearningMethod::kRbf, LearningSignal::kTrue, 0.17},
+      {"flexible_learning_n9.yaml", LearningMethod::kRbf, LearningSignal::kFused, 0.115},
+      {"flexible_learning_n9.yaml", LearningMethod::kRbf, LearningSignal::kTrue, 0.10},
+      {"flexible_learning_corrected.yaml", LearningMethod::kRbf, LearningSignal::kFused, 0.10},
+      {"flexible_learning.yaml", LearningMethod::kPolynomial, LearningSignal::kFused, 0.99},
+      {"flexible_learning.yaml", LearningMethod::kNormOptimal, LearningSignal::kFused, 0.115},
+  };
+  const int trials = 6;
+  for (const MonotoneCase& mc : cases) {
+    Fixture fx;
+    LearningConfig c = load_learning_config(kConfig + mc.file, fx.setup.machine.h_s);
+    c.method = mc.method;
+    c.signal = mc.signal;
+    const PoiLearner learner(fx.setup, fx.models, c);
+    FeedforwardParameters p = learner.initial();
+    std::vector<double> f = learner.feedforward(p, fx.ref);
+    std::vector<double> e_min, e_true;
+    for (int j = 0; j < trials; ++j) {
+      const FlexibleTrial tr = run_flexible_trial(fx.setup.machine, fx.ref, f,
+                                                  flexible_trial_seed(fx.setup.machine.seed, static_cast<std::size_t>(j)));
+      const LearningUpdate u = learner.update(signals_of(tr), p);
+      e_min.push_back(norm2(u.error_m));
+      e_true.push_back(norm2(tr.ez_true_m));
+      if (mc.method == LearningMethod::kNormOptimal) {
+        f = u.f_next_n;
+      } else {
+        p = u.next;
+        f = learner.feedforward(p, fx.ref);
+      }
+    }
+    const char* method = mc.method == LearningMethod::kRbf          ? "rbf"
+                         : mc.method == LearningMethod::kPolynomial ? "polynomial"
+                                                                    : "norm_optimal";
+    std::printf("[ measured ] %-33s %-12s %-7s minimised error per trial [um]:", mc.file, method, to_string(mc.signal));
+    for (double v : e_min) std::printf(" %.2f", v * 1e6);
+    std::printf("; true:");
+    for (double v : e_true) std::printf(" %.2f", v * 1e6);
+    std::printf("\n");
+    const std::vector<double>& judged = mc.signal == LearningSignal::kEncoder ? e_min : e_true;
+    const std::string where = std::string(mc.file) + " " + method + " " + to_string(mc.signal);
+    for (int j = 1; j < trials; ++j) EXPECT_LE(judged[j], judged[j - 1] * 1.01) << where << " trial " << j;
+    EXPECT_LT(judged.back(), mc.final_ratio_max * judged.front()) << where;
+  }
+}
+
 TEST(PoiLearning, LearnedThetaCarriesToAnotherTask) {
   Fixture fx;
   const PoiLearner learner(fx.setup, fx.models, fx.cfg);

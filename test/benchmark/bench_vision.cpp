@@ -134,6 +134,44 @@ Latency run_latency(int size, const LocalizerParams& lp, const Scene& sc, int fr
   return l;
 }
 
+// Time of CameraRenderer::render per frame [ms] (default camera, row of
+// dies, noise on), and beside it the time to read the frame once (the sum of
+// its pixels): the floor any renderer that writes every pixel sits above.
+struct RenderLatency {
+  double p50 = 0.0, p99 = 0.0, read_p50 = 0.0;
+};
+
+RenderLatency run_render_latency(int size, int frames, std::uint64_t seed) {
+  CameraParams cam;
+  cam.width_px = cam.height_px = size;
+  CameraRenderer renderer(cam);
+  Rng pos_rng(derive_seed(seed, 5));
+  Rng noise_rng(derive_seed(seed, 6));
+  std::vector<SceneDie> dies;
+  std::vector<double> t_ms, read_ms;
+  t_ms.reserve(static_cast<std::size_t>(frames));
+  read_ms.reserve(static_cast<std::size_t>(frames));
+  cv::Mat img;
+  volatile double sink = 0.0;
+  for (int i = -20; i < frames; ++i) {
+    const double x = (2.0 * pos_rng.uniform() - 1.0) * kRange;
+    make_scene(Scene{"row", true}, x, 0.0, 0.5 * size * cam.pixel_m, dies);
+    const auto t0 = std::chrono::steady_clock::now();
+    renderer.render(dies, noise_rng, img);
+    const auto t1 = std::chrono::steady_clock::now();
+    sink = sink + cv::sum(img)[0];
+    const auto t2 = std::chrono::steady_clock::now();
+    if (i < 0) continue;
+    t_ms.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
+    read_ms.push_back(std::chrono::duration<double, std::milli>(t2 - t1).count());
+  }
+  RenderLatency r;
+  r.p50 = percentile(t_ms, 50.0);
+  r.p99 = percentile(t_ms, 99.0);
+  r.read_p50 = percentile(read_ms, 50.0);
+  return r;
+}
+
 int usage(const char* argv0) {
   std::fprintf(stderr, "usage: %s [--frames N] [--seed S] [--canny LOW HIGH]\n", argv0);
   return 2;
@@ -254,6 +292,16 @@ int main(int argc, char** argv) {
       std::printf("%-6s %-5s %-9s %7.2f %9.4f %9.4f %9.4f %9.4f\n", ls.name, ls.scene.name, roi,
                   100.0 * l.found / frames, l.p50, l.p99, l.max, l.mean);
     }
+  }
+
+  std::printf("\nRENDER time per frame (default camera with noise, row of dies, steady_clock) [ms]; "
+              "read = one pass over the frame's pixels (cv::sum), the floor of any renderer\n");
+  std::printf("%-9s %9s %9s %9s %7s\n", "roi_px", "p50", "p99", "read_p50", "ratio");
+  for (int size : {128, 256, 512}) {
+    const RenderLatency r = run_render_latency(size, frames, seed);
+    char roi[32];
+    std::snprintf(roi, sizeof(roi), "%dx%d", size, size);
+    std::printf("%-9s %9.4f %9.4f %9.4f %7.1f\n", roi, r.p50, r.p99, r.read_p50, r.p50 / r.read_p50);
   }
   return 0;
 }
