@@ -12,8 +12,12 @@ and compares F and G with scipy.signal.cont2discrete((A, B, C, D), h,
 method='zoh') for A = [[0, 1], [0, -c/m]], B = [[0], [1/m]], C = [[1, 0]],
 D = [[0]], to 1e-12 relative, and Q with sigma^2 G G^T.  A few extra (m, c, h)
 are tested through temporary scenario files, including c = 0 and a very heavy
-damping.  The last line printed is "N passed, M failed"; the exit status is
-non-zero on any failure.
+damping.  SeriesExport checks `poi_run --csv --mat`: the .mat holds exactly the
+CSV's columns, each an N x 1 double vector whose values print as the CSV's
+text (12 significant digits) and are NaN exactly where the CSV cell is empty.
+Every TestCase of the module runs (summary_main); the last line printed is
+"N passed, M failed"; the exit status is non-zero unless every test ran and
+passed.
 """
 
 import glob
@@ -28,6 +32,10 @@ import numpy as np
 from scipy.signal import cont2discrete
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+import summary_main  # noqa: E402
+import timed_run  # noqa: E402
+
 CONFIG_DIR = os.path.normpath(os.path.join(HERE, "..", "config"))
 POI_RUN = None  # set from argv[1] in main()
 
@@ -36,8 +44,8 @@ RTOL = 1e-12
 
 def run_print_model(config_path):
     """Runs poi_run CONFIG --print-model and returns the parsed JSON object."""
-    proc = subprocess.run([POI_RUN, config_path, "--print-model"], stdout=subprocess.PIPE,
-                          stderr=subprocess.PIPE, universal_newlines=True, timeout=60)
+    # --print-model takes a few ms; 60 s only stops a hung poi_run (timed_run names it).
+    proc = timed_run.run([POI_RUN, config_path, "--print-model"], timeout=60, check=False, capture_output=True)
     if proc.returncode != 0:
         raise AssertionError("poi_run %s --print-model exited with %d: %s"
                              % (config_path, proc.returncode, proc.stderr.strip()))
@@ -171,8 +179,7 @@ class ExtraModels(unittest.TestCase):
         try:
             with os.fdopen(fd, "w") as f:
                 f.write("plant: {mass_kg: 0}\n")
-            proc = subprocess.run([POI_RUN, path, "--print-model"], stdout=subprocess.PIPE,
-                                  stderr=subprocess.PIPE, universal_newlines=True, timeout=60)
+            proc = timed_run.run([POI_RUN, path, "--print-model"], timeout=60, check=False, capture_output=True)
         finally:
             os.unlink(path)
         self.assertNotEqual(proc.returncode, 0)
@@ -197,36 +204,56 @@ for _i, (_m, _c, _h, _s) in enumerate(EXTRA_CASES):
 
 
 
+# Every name ends with its unit (README, "--mat FILE": "same names, units in
+# them"); these three are dimensionless.
+UNIT_SUFFIXES = ("_m_per_s2", "_s", "_m", "_n")
+DIMENSIONLESS = ("die", "nis", "mode")
+
+
 class SeriesExport(unittest.TestCase):
     """poi_run --mat writes the --csv series as MATLAB column vectors of the same names."""
 
     def test_mat_equals_csv(self):
-        import numpy as np
+        import csv
         import scipy.io
         with tempfile.TemporaryDirectory() as tmp:
-            csv, mat = os.path.join(tmp, "s.csv"), os.path.join(tmp, "s.mat")
-            subprocess.run([POI_RUN, os.path.join(CONFIG_DIR, "scenario1_hv1.yaml"), "--csv", csv, "--mat", mat],
-                           check=True, stdout=subprocess.DEVNULL)
-            table = np.genfromtxt(csv, delimiter=",", names=True)
-            m = scipy.io.loadmat(mat)
-        for name in table.dtype.names:
-            self.assertIn(name, m)
-            a, b = table[name], m[name].ravel()
-            self.assertEqual(a.shape, b.shape, name)
-            same = np.isclose(a, b, rtol=1e-11, atol=0.0) | (np.isnan(a) & np.isnan(b))
-            self.assertTrue(same.all(), name)
-
-
-class CountingResult(unittest.TextTestResult):
-    """Counts passes so the summary line can report them."""
-
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
-        self.passed = 0
-
-    def addSuccess(self, test):
-        super().addSuccess(test)
-        self.passed += 1
+            csv_path, mat_path = os.path.join(tmp, "s.csv"), os.path.join(tmp, "s.mat")
+            # poi_run takes ~0.05 s here; 60 s is the generous limit of a hung run.
+            timed_run.run([POI_RUN, os.path.join(CONFIG_DIR, "scenario1_hv1.yaml"), "--csv", csv_path,
+                           "--mat", mat_path], timeout=60, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+            with open(csv_path, newline="") as f:
+                rows = list(csv.reader(f))
+            m = scipy.io.loadmat(mat_path)
+        header, body = rows[0], rows[1:]
+        # 0.25 s of 8 kHz ticks; vision / innovation cells are empty between frames.
+        self.assertGreaterEqual(len(body), 1000, "too short a series to compare")
+        variables = sorted(k for k in m if not k.startswith("__"))
+        self.assertEqual(variables, sorted(header), "the .mat variables are not the CSV columns")
+        self.assertEqual(len(set(header)), len(header), "a CSV column name is repeated")
+        for name in header:
+            self.assertTrue(name in DIMENSIONLESS or name.endswith(UNIT_SUFFIXES),
+                            "%s: the name does not end with its unit" % name)
+        n_empty = 0
+        for j, name in enumerate(header):
+            x = m[name]
+            self.assertEqual(x.dtype, np.float64, name)
+            self.assertEqual(x.shape, (len(body), 1), "%s is not an N x 1 column vector" % name)
+            x = x.ravel()
+            # The CSV prints 12 significant digits (std::ostream, precision 12 = %.12g) and
+            # leaves a non-finite value empty: the .mat value printed the same way must give the
+            # CSV's text cell by cell, and be NaN exactly where the CSV is empty.
+            for i, row in enumerate(body):
+                cell = row[j]
+                if cell == "":
+                    n_empty += 1
+                    ok = np.isnan(x[i])
+                else:
+                    ok = "%.12g" % x[i] == cell
+                if not ok:
+                    self.fail("%s row %d: .mat %r, CSV %r" % (name, i + 1, x[i], cell))
+        # Both kinds of cell were compared (frames every 8 ticks at h_vision = 1 ms).
+        self.assertGreater(n_empty, 0)
+        self.assertLess(n_empty, len(body) * len(header))
 
 
 def main():
@@ -239,15 +266,10 @@ def main():
         sys.stderr.write("poi_run not found or not executable: %s\n" % POI_RUN)
         print("0 passed, 1 failed")
         return 1
-    loader = unittest.TestLoader()
-    suite = unittest.TestSuite()
-    suite.addTests(loader.loadTestsFromTestCase(ConfigModels))
-    suite.addTests(loader.loadTestsFromTestCase(ExtraModels))
-    runner = unittest.TextTestRunner(verbosity=2, resultclass=CountingResult, stream=sys.stdout)
-    result = runner.run(suite)
-    failed = len(result.failures) + len(result.errors) + len(result.unexpectedSuccesses)
-    print("%d passed, %d failed" % (result.passed, failed))
-    return 0 if failed == 0 and result.passed > 0 else 1
+    # Every TestCase of this module (no hand-kept list: SeriesExport was once left out of
+    # one and ran nowhere); a skip, an expected failure or no test at all is a failure.
+    sys.argv = sys.argv[:1]
+    return summary_main.run_suite(unittest.defaultTestLoader.loadTestsFromModule(sys.modules[__name__]))
 
 
 if __name__ == "__main__":
