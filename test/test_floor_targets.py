@@ -16,18 +16,27 @@ usage: test_floor_targets.py PATH/TO/poi_run CONFIG_DIR
 """
 import json
 import os
-import subprocess
 import sys
 import unittest
 
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+import summary_main  # noqa: E402
+import timed_run  # noqa: E402
+
 POI_RUN = sys.argv[1] if len(sys.argv) > 1 else "poi_run"
-CONFIG = sys.argv[2] if len(sys.argv) > 2 else os.path.join(os.path.dirname(__file__), "..", "config")
+CONFIG = sys.argv[2] if len(sys.argv) > 2 else os.path.join(HERE, "..", "config")
 SEEDS = 1000
 
 
+# One --compare run of 1000 seeds takes ~4 s on the shared 2-core machine; 60 s (15x)
+# only stops a hung poi_run (timed_run names the command).
+RUN_TIMEOUT_S = 60
+
+
 def run(cfg):
-    out = subprocess.run([POI_RUN, os.path.join(CONFIG, cfg + ".yaml"), "--compare", "--seeds", str(SEEDS), "--json"],
-                         check=True, capture_output=True, text=True).stdout
+    out = timed_run.run([POI_RUN, os.path.join(CONFIG, cfg + ".yaml"), "--compare", "--seeds", str(SEEDS), "--json"],
+                        timeout=RUN_TIMEOUT_S, capture_output=True).stdout
     return json.loads(out)
 
 
@@ -102,6 +111,4 @@ class FloorTargets(unittest.TestCase):
 
 
 if __name__ == "__main__":
-    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-    import summary_main
     summary_main.run()
