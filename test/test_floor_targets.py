@@ -11,6 +11,9 @@ both scenarios (MISSION.md, issue 2):
 and its predicted offset sigma must equal the Monte Carlo spread.  The means
 are taken over 1000 seeds: with 200 the standard error of a mean SSE is ~5 %
 of it, so a target set 12 % above the floor would be decided by luck.
+These limits are tight already: at most 1.33x the measured 1000-seed values
+(SSE mean 1.07-1.27x, p95 1.08-1.28x, MAE mean 1.04-1.33x), so unlike
+test_full_machine_targets.py (Table I, 10-40x) no measured-value bands are added.
 
 usage: test_floor_targets.py PATH/TO/poi_run CONFIG_DIR
 """
