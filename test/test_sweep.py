@@ -4,7 +4,8 @@
 The table has every parameter and metric column and one row per point x die
 (and agrees with poi_run run by hand); a second run computes nothing and leaves
 the table as it was; a pre-written partial table (with a torn last line) and a
-run killed after its first point are completed; a local Dask cluster started
+run killed after its first point (deterministically: a gated poi_run holds the
+second point) are completed; a local Dask cluster started
 here gives the same numbers; a point poi_run refuses is recorded, not fatal;
 bad sweep definitions stop with the key's name.  Prints measured throughput
 (3 seeds per point: process start-up dominates; see poi_sweep.py --bench).
@@ -25,6 +26,10 @@ import unittest
 
 POI_RUN = os.path.abspath(sys.argv[1]) if len(sys.argv) > 1 else "poi_run"
 HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+import summary_main  # noqa: E402
+import timed_run  # noqa: E402
+
 SWEEP = os.path.join(HERE, "..", "scripts", "poi_sweep.py")
 BASE = os.path.abspath(os.path.join(HERE, "..", "config", "scenario1_hv1.yaml"))
 PYTHON = "/usr/bin/python3"
@@ -51,11 +56,33 @@ def env(tmp):
     return dict(os.environ, TMPDIR=tmp)
 
 
+# A sweep command here takes 0.2-1.3 s (the Dask one the longest); 60 s only stops a hung
+# one, and the whole process group goes (poi_sweep's poi_run children too).
+SWEEP_TIMEOUT_S = 60
+# How long test_5 waits for the sweep to reach its gate (it gets there in ~0.3 s).
+GATE_WAIT_S = 60
+# A gated poi_run for test_5: the first point (the first --json call) runs at once; every
+# later one leaves GATE/blocked.PID and waits for GATE/release, which the test never
+# creates; after 120 s it gives up (exit 3), so a leaked one cannot hang forever.
+GATED_POI_RUN = """#!/bin/sh
+case "$*" in
+  *--json*)
+    if ! mkdir '%(gate)s/first' 2>/dev/null; then
+      touch '%(gate)s/blocked.'$$
+      i=0
+      while [ ! -e '%(gate)s/release' ]; do
+        i=$((i + 1)); [ $i -gt 1200 ] && exit 3
+        sleep 0.1
+      done
+    fi;;
+esac
+exec '%(poi_run)s' "$@"
+"""
+
+
 def sweep(args, cwd, check=True):
-    t0 = time.monotonic()
-    p = subprocess.run([PYTHON, SWEEP] + args + ["--poi-run", POI_RUN], cwd=cwd, capture_output=True, text=True,
-                       timeout=240, env=env(cwd))
-    p.seconds = time.monotonic() - t0
+    p = timed_run.run([PYTHON, SWEEP] + args + ["--poi-run", POI_RUN], timeout=SWEEP_TIMEOUT_S, check=False,
+                      own_group=True, cwd=cwd, capture_output=True, env=env(cwd))
     if check and p.returncode != 0:
         raise AssertionError("poi_sweep %s: exit %d\n%s" % (" ".join(args), p.returncode, p.stderr))
     return p
@@ -125,8 +152,9 @@ class Sweep(unittest.TestCase):
             text = f.read().replace("h_vision_ms: 1\n", "h_vision_ms: 4\n")
         with open(scen, "w") as f:
             f.write(text)
-        d = json.loads(subprocess.run([POI_RUN, scen, "--machine", "synthetic", "--seed", "1", "--seeds", "3",
-                                       "--json"], check=True, capture_output=True, text=True).stdout)
+        # ~0.05 s; 60 s only stops a hung poi_run.
+        d = json.loads(timed_run.run([POI_RUN, scen, "--machine", "synthetic", "--seed", "1", "--seeds", "3",
+                                      "--json"], timeout=60, capture_output=True).stdout)
         mc = d["variants"][0]["mc"]
         rows = [r for r in self.rows if float(r["sensors.h_vision_ms"]) == 4
                 and float(r["sensors.tau_vision_ms"]) == 0.875]
@@ -163,25 +191,47 @@ class Sweep(unittest.TestCase):
         self.assertEqual(by_point_die(read(out)), by_point_die(self.rows))
 
     def test_5_killed_run_is_completed(self):
-        # A poi_run that takes 0.4 s longer per point, so the sweep can be killed after its first point.
-        slow = self.write("slow_poi_run.sh", "#!/bin/sh\ncase \"$*\" in *--json*) sleep 0.4;; esac\n"
-                                             "exec '%s' \"$@\"\n" % POI_RUN)
-        os.chmod(slow, 0o755)
+        # Killed while it cannot make progress: with one worker and a gated poi_run, the first
+        # point finishes and the second waits at the gate for good.  The sweep is killed once
+        # the second point is at the gate and the first point's 5 rows are in the table, so
+        # exactly one point is done, whatever the machine's speed.
+        gate = os.path.join(self.tmp, "gate")
+        os.mkdir(gate)
+        gated = self.write("gated_poi_run.sh", GATED_POI_RUN % {"gate": gate, "poi_run": POI_RUN})
+        os.chmod(gated, 0o755)
         out = os.path.join(self.tmp, "killed.csv")
-        proc = subprocess.Popen([PYTHON, SWEEP, self.def_path, "--out", out, "--workers", "1", "--poi-run", slow],
-                                cwd=self.tmp, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env(self.tmp))
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            if os.path.exists(out) and len(read(out)) >= 5:
-                break
-            time.sleep(0.02)
-        proc.send_signal(signal.SIGKILL)
-        proc.wait()
-        n_before = len({r["key"] for r in read(out)})
-        self.assertGreaterEqual(n_before, 1)
-        self.assertLess(n_before, 4, "the sweep finished before it was killed")
+        cmd = [PYTHON, SWEEP, self.def_path, "--out", out, "--workers", "1", "--poi-run", gated]
+        log_path = os.path.join(self.tmp, "killed.stderr")
+        log = open(log_path, "w")
+        proc = subprocess.Popen(cmd, cwd=self.tmp, stdout=subprocess.DEVNULL, stderr=log, env=env(self.tmp),
+                                start_new_session=True)
+        try:
+            deadline = time.monotonic() + GATE_WAIT_S
+            while True:
+                blocked = [f for f in os.listdir(gate) if f.startswith("blocked.")]
+                rows = read(out) if os.path.exists(out) else []
+                complete = [r for r in rows if None not in r.values() and r["key"]]
+                if blocked and len(complete) >= 5:
+                    break
+                if proc.poll() is not None:
+                    with open(log_path) as f:
+                        self.fail("the sweep ended (exit %d) before reaching the gate:\n%s"
+                                  % (proc.returncode, f.read()))
+                if time.monotonic() > deadline:
+                    self.fail("the sweep did not reach the gate within %d s (%d rows, %d at the gate): %s"
+                              % (GATE_WAIT_S, len(rows), len(blocked), timed_run.describe(cmd)))
+                time.sleep(0.02)
+            self.assertEqual(len(blocked), 1, "more than one point at the gate with one worker")
+        finally:
+            os.killpg(proc.pid, signal.SIGKILL)  # the sweep and the poi_run waiting at the gate
+            proc.wait(timeout=30)
+            log.close()
+        rows = read(out)
+        self.assertEqual(len({r["key"] for r in rows}), 1, "not exactly the first point in the killed table")
+        self.assertEqual(len(rows), 5)
         p = sweep([self.def_path, "--out", out, "--workers", "2"], self.tmp)
-        self.assertEqual(computed(p), 4 - n_before, p.stderr)
+        self.assertEqual(computed(p), 3, p.stderr)
+        self.assertIn("1 already", p.stderr)
         self.assertEqual(by_point_die(read(out)), by_point_die(self.rows))
 
     def test_6_one_worker(self):
@@ -259,6 +309,4 @@ class Sweep(unittest.TestCase):
 
 
 if __name__ == "__main__":
-    sys.path.insert(0, HERE)
-    import summary_main
     summary_main.run()
