@@ -35,23 +35,23 @@ set(POI_MOTION_WARNINGS -Wall -Wextra -Werror)
 # ---------------------------------------------------------------------------
 # Core: everything that computes.  No ROS include, no ROS library.
 add_library(poi_motion_core
-  src/core/validation.cpp
-  src/core/model.cpp
-  src/core/statistics.cpp
-  src/core/multirate_kf.cpp
-  src/core/rts_smoother.cpp
-  src/core/complementary_filter.cpp
-  src/core/pid.cpp
-  src/core/trajectory.cpp
-  src/core/basis_ilc.cpp
-  src/core/metrics.cpp
-  src/core/scenario.cpp
-  src/core/closed_loop.cpp
-  src/core/simulated_machine.cpp
-  src/core/ode_table.cpp
-  src/core/camera.cpp
-  src/core/die_localizer.cpp
-  src/core/mat_file.cpp
+  src/validation.cpp
+  src/model.cpp
+  src/statistics.cpp
+  src/estimation/multirate_kf.cpp
+  src/estimation/rts_smoother.cpp
+  src/estimation/complementary_filter.cpp
+  src/control/pid.cpp
+  src/control/trajectory.cpp
+  src/control/basis_ilc.cpp
+  src/experiment/metrics.cpp
+  src/experiment/scenario.cpp
+  src/experiment/closed_loop.cpp
+  src/experiment/simulated_machine.cpp
+  src/sim/ode_table.cpp
+  src/sim/camera.cpp
+  src/vision/die_localizer.cpp
+  src/io/mat_file.cpp
 )
 add_library(poi_motion::core ALIAS poi_motion_core)
 target_compile_features(poi_motion_core PUBLIC cxx_std_17)

@@ -1,8 +1,8 @@
 # Flexible machine trials and frequency-response identification (seed 001).
 # Included at the end of CMakeLists.txt.
 target_sources(poi_motion_core PRIVATE
-  src/core/flexible_trial.cpp
-  src/core/frf.cpp
+  src/experiment/flexible_trial.cpp
+  src/identification/frf.cpp
 )
 
 # FRF experiment on the default flexible machine, fit, models file and CSV.

@@ -2,9 +2,9 @@
 # baselines.  Included at the end of CMakeLists.txt.
 
 target_sources(poi_motion_core PRIVATE
-  src/core/lti.cpp
-  src/core/rbf_ilc.cpp
-  src/core/norm_optimal_ilc.cpp
+  src/learning/lti.cpp
+  src/learning/rbf_ilc.cpp
+  src/learning/norm_optimal_ilc.cpp
 )
 
 if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)

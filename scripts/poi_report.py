@@ -351,7 +351,7 @@ class Geometry:
         return out
 
     def series_metrics(self, s):
-        """poi_run's per-die SSE / MAE / ST (src/core/metrics.cpp) recomputed from a series, as a variant dict."""
+        """poi_run's per-die SSE / MAE / ST (src/experiment/metrics.cpp) recomputed from a series, as a variant dict."""
         end = self.end_errors(s)
         deltas = self.die_offsets(s)
         band = 1e-6

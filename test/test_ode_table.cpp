@@ -1,4 +1,4 @@
-// The ODE table (src/core/ode_table.cpp) against the exact ZOH model, its
+// The ODE table (src/sim/ode_table.cpp) against the exact ZOH model, its
 // Coulomb friction, the flexible variant's frequency response against the
 // analytic two-mass model, validation, and the real-time promise of step().
 //

@@ -15,7 +15,7 @@
 //             and the deadline misses (callback time > h_encoder) on the wall clock;
 //             ~diagnostics_period_s (double in [0, 1e6], default 0.1; 0 = none).
 //
-// Order of one tick k, as run_closed_loop (src/core/closed_loop.cpp) does it,
+// Order of one tick k, as run_closed_loop (src/experiment/closed_loop.cpp) does it,
 // so a lock-step ROS run equals the single-process run bit for bit:
 //   first tick of a die: begin_die(die_nominal_m);
 //   push_vision() of every stored FOUND measurement with release_tick <= k,

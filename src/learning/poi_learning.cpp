@@ -4,7 +4,7 @@
 #include <stdexcept>
 
 #include "poi_motion/validation.hpp"
-#include "yaml_section.hpp"
+#include "../yaml_section.hpp"
 
 namespace poi_motion {
 

@@ -9,7 +9,7 @@
 #include <sstream>
 
 #include "poi_motion/validation.hpp"
-#include "yaml_section.hpp"
+#include "../yaml_section.hpp"
 
 namespace poi_motion {
 

@@ -3,7 +3,7 @@
 // include/poi_motion/experiment/flexible_trial.hpp).
 #include "poi_motion/experiment/flexible_trial.hpp"
 
-#include "yaml_section.hpp"
+#include "../yaml_section.hpp"
 
 #include <yaml-cpp/yaml.h>
 
