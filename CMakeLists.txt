@@ -44,6 +44,7 @@ add_library(poi_motion_core
   src/control/pid.cpp
   src/control/trajectory.cpp
   src/control/basis_ilc.cpp
+  src/control/poi_controller.cpp
   src/experiment/metrics.cpp
   src/experiment/scenario.cpp
   src/experiment/closed_loop.cpp

@@ -30,7 +30,7 @@ using namespace poi_motion;
 namespace {
 long count_tick_allocations(const std::string& fusion, const std::string& bias) {
   const Scenario sc = parse_scenario("estimator: {fusion: " + fusion + ", bias: " + bias + "}\n");
-  PoiController ctl(sc);
+  PoiController ctl(sc.controller_params());
   ctl.begin_die(0.0);
   double z = 0.0;
   for (int k = 0; k < 50; ++k) ctl.tick(z);  // warm up outside the count

@@ -16,115 +16,6 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 }  // namespace
 
-PoiController::PoiController(const Scenario& sc)
-    : sc_(sc),
-      kf_(sc.estimator),
-      pid_(sc.pid, sc.h_encoder_s),
-      ilc_(sc.ilc, discretize(sc.plant, sc.h_encoder_s), sc.pid),
-      psi_(static_cast<std::size_t>(sc.ticks_per_iteration())),
-      err_(static_cast<std::size_t>(sc.ticks_per_iteration())) {
-  sc_.validate();
-  if (sc_.ilc.error_source == IlcErrorSource::kSmoothed) {
-    const std::size_t n = psi_.size();
-    record_.u_n.reserve(n);
-    record_.z_encoder_m.reserve(n);
-    record_.vision.reserve(n);
-    r_rec_.reserve(n);
-  }
-  if (sc_.ilc.initial_from_model) {
-    // The model the estimator uses already knows the mass and the damping:
-    // the first die need not be moved by feedback alone.
-    BasisFunctionIlc::Theta t0 = BasisFunctionIlc::Theta::Zero();
-    t0(1) = sc_.plant.mass_kg;
-    t0(2) = sc_.plant.damping_n_s_per_m;
-    ilc_.set_theta(t0);
-  }
-}
-
-void PoiController::push_vision(const VisionSample& s) {
-  kf_.push_vision(s);
-  if (sc_.ilc.error_source == IlcErrorSource::kSmoothed && record_.vision.size() < record_.vision.capacity()) {
-    // On the iteration's own clock (tick 0 at its first tick).
-    record_.vision.push_back({s.capture_time_s - static_cast<double>(die_start_tick_) * sc_.h_encoder_s, s.position_m});
-  }
-}
-
-std::vector<double> PoiController::smoothed_error() const {
-  const SmoothedTrial st =
-      rts_smooth(sc_.estimator, record_, Eigen::Vector3d(record_.z_encoder_m.front(), v_start_, 0.0));
-  std::vector<double> e(record_.u_n.size());
-  for (std::size_t k = 0; k < e.size(); ++k) {
-    const Eigen::Vector3d& x = st.x_smoothed[k];
-    e[k] = x(0) + x(2) + d_nom_ - r_rec_[k];
-  }
-  return e;
-}
-
-void PoiController::begin_die(double d_nom_m) {
-  if (recorded_ > 0) {
-    if (sc_.ilc.enabled) {
-      const std::vector<BasisFunctionIlc::Psi> psi(psi_.begin(), psi_.begin() + recorded_);
-      if (sc_.ilc.error_source == IlcErrorSource::kSmoothed && !record_.u_n.empty()) {
-        // Every tick's error from all of the iteration's frames, not only those
-        // that had arrived by then.
-        ilc_.learn(psi, smoothed_error());
-      } else {
-        ilc_.learn(psi, std::vector<double>(err_.begin(), err_.begin() + recorded_));
-      }
-    }
-    kf_.start_new_die();
-  }
-  d_nom_ = d_nom_m;
-  plan_pending_ = true;
-  recorded_ = 0;
-  record_.u_n.clear();
-  record_.z_encoder_m.clear();
-  record_.vision.clear();
-  r_rec_.clear();
-  die_start_tick_ = ticks_;
-}
-
-double PoiController::tick(double z_encoder_m) {
-  kf_.tick(u_, z_encoder_m);
-  const double b = kf_.poi_offset_m();
-  z_hat_ = kf_.poi_position_m() + d_nom_;
-  if (plan_pending_) {
-    // Closed form and allocation-free; the limits were validated at construction.
-    x_start_ = kf_.table_position_m();
-    L0_ = sc_.target_m - (x_start_ + d_nom_ + b);
-    traj_ = JerkLimitedTrajectory::plan(0.0, L0_, sc_.trajectory);
-    plan_pending_ = false;
-    iter_k_ = 0;
-  }
-  const Setpoint sp = traj_.at(iter_k_ * sc_.h_encoder_s);
-  const double L = sc_.target_m - (x_start_ + d_nom_ + b);
-  const double s = L0_ != 0.0 ? sp.p_m / L0_ : 1.0;
-  const double scale = L0_ != 0.0 ? L / L0_ : 0.0;
-  r_ = sc_.target_m - (1.0 - s) * L;
-  e_ = z_hat_ - r_;
-  const double fb = pid_.update(e_);
-  const BasisFunctionIlc::Psi psi =
-      BasisFunctionIlc::basis(r_, sp.v_m_per_s * scale, sp.a_m_per_s2 * scale, sp.j_m_per_s3 * scale);
-  ff_ = ilc_.feedforward(psi);
-  u_ = std::clamp(fb + ff_, sc_.pid.output_min_n, sc_.pid.output_max_n);
-  if (recorded_ < static_cast<int>(psi_.size())) {
-    psi_[static_cast<std::size_t>(recorded_)] = psi;
-    err_[static_cast<std::size_t>(recorded_)] = e_;
-    ++recorded_;
-    if (sc_.ilc.error_source == IlcErrorSource::kSmoothed) {
-      // The smoother's tick k: encoder at k, then u over (k, k+1]; its first
-      // state is the filter's velocity and the encoder's position.
-      if (record_.u_n.empty()) v_start_ = kf_.state()(1);
-      record_.z_encoder_m.push_back(z_encoder_m);
-      record_.u_n.push_back(u_);
-      r_rec_.push_back(r_);
-    }
-  }
-  ++iter_k_;
-  ++ticks_;
-  return u_;
-}
-
 namespace {
 using Clock = std::chrono::steady_clock;
 double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
@@ -137,7 +28,7 @@ RunResult run_closed_loop(const Scenario& sc, const RunOptions& opt) {
   const int N = sc.ticks_per_iteration();
   const int n_dies = static_cast<int>(sc.offsets_m.size());
   SimulatedMachine machine(sc, opt.seed);
-  PoiController ctl(sc);
+  PoiController ctl(sc.controller_params());
   std::unique_ptr<DieLocalizer> localizer;
   if (sc.machine == Machine::kFull) localizer = std::make_unique<DieLocalizer>(sc.localizer);
   cv::Mat frame;

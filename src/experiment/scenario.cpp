@@ -32,6 +32,19 @@ int Scenario::ticks_per_iteration() const {
   return static_cast<int>(std::llround(iteration_s / h_encoder_s));
 }
 
+PoiControllerParams Scenario::controller_params() const {
+  PoiControllerParams p;
+  p.h_s = h_encoder_s;
+  p.iteration_s = iteration_s;
+  p.target_m = target_m;
+  p.plant = plant;
+  p.estimator = estimator;
+  p.pid = pid;
+  p.trajectory = trajectory;
+  p.ilc = ilc;
+  return p;
+}
+
 void Scenario::validate() const {
   require(!offsets_m.empty(), "dies.offsets_um (length)", 0.0, "must list at least one die");
   require_positive("dies.pitch_um", pitch_m);

@@ -64,7 +64,7 @@ ControllerRos::ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh)
     : ControllerRos(nh, pnh, load_scenario_from_params(pnh)) {}
 
 ControllerRos::ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_motion::Scenario& sc)
-    : nh_(nh), pnh_(pnh), ctl_(sc), h_encoder_s_(sc.h_encoder_s) {
+    : nh_(nh), pnh_(pnh), ctl_(sc.controller_params()), h_encoder_s_(sc.h_encoder_s) {
   wall_clock_ = read_bool(pnh_, "wall_clock", false);
   const double diag_period_s = read_double(pnh_, "diagnostics_period_s", 0.1, 0.0, 1e6);
   const long long diag_ticks = diag_period_s > 0.0 ? std::max(1LL, std::llround(diag_period_s / h_encoder_s_)) : 0;

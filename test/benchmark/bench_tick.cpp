@@ -18,7 +18,7 @@ Scenario scenario(const char* fusion, const char* bias) {
 // A camera frame every 8 ticks with 7 ticks of delay, as in the seed.
 void controller_tick(benchmark::State& state, const char* fusion, const char* bias) {
   const Scenario sc = scenario(fusion, bias);
-  PoiController ctl(sc);
+  PoiController ctl(sc.controller_params());
   ctl.begin_die(0.0);
   double z = 0.0;
   std::int64_t k = 0;

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "poi_motion/control/basis_ilc.hpp"
+#include "poi_motion/control/poi_controller.hpp"
 #include "poi_motion/control/pid.hpp"
 #include "poi_motion/control/trajectory.hpp"
 #include "poi_motion/estimation/multirate_kf.hpp"
@@ -87,6 +88,8 @@ struct Scenario {
   //! synthetic machine, the localiser's accuracy on the full one).
   void set_machine(Machine m);
   int ticks_per_iteration() const;
+  //! The controller's parameters (the estimator's sensor fields filled from the above).
+  PoiControllerParams controller_params() const;
   int total_ticks() const { return ticks_per_iteration() * static_cast<int>(offsets_m.size()); }
   //! Throws ConfigError naming the key.
   void validate() const;

@@ -1,0 +1,95 @@
+// The controller of the point of interest: the multi-rate Kalman filter, the
+// PID (eq. 20-21 of the first seed) and the basis-function ILC feedforward
+// (eq. 22-28), with a parameter struct of its own (no scenario, no
+// simulator).  Per die it plans a jerk-limited move of the die to the target
+// and adjusts it to the estimated die position while it runs:
+//   r(t) = target - (1 - s(t)) L(t),  s = p(t)/L0 in [0, 1],
+//   L(t) = target - (x_start + d_nom + b_hat(t))
+// so a camera correction of the offset b_hat moves the start of the
+// reference with the die (no error step early in the move) and its end stays
+// on the target.  e = z_hat - r (eq. 21), u = PID(e) + psi theta.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "poi_motion/control/basis_ilc.hpp"
+#include "poi_motion/control/pid.hpp"
+#include "poi_motion/control/trajectory.hpp"
+#include "poi_motion/estimation/multirate_kf.hpp"
+#include "poi_motion/estimation/rts_smoother.hpp"
+#include "poi_motion/model.hpp"
+
+namespace poi_motion {
+
+//! Everything the controller needs, in SI units.
+struct PoiControllerParams {
+  double h_s = 125e-6;          //!< control (encoder) period [s], > 0
+  double iteration_s = 0.05;    //!< one die's iteration [s], a whole number of periods
+  double target_m = 220e-6;     //!< where the die under the camera must end [m]
+  MassDamperParams plant;       //!< model of the axis: the ILC's lifted model and initial feedforward
+  EstimatorParams estimator;    //!< the multi-rate Kalman filter (its h_encoder_s must equal h_s)
+  PidGains pid;                 //!< feedback on e = z_hat - r, with the output limits of u
+  JerkLimits trajectory;        //!< limits of the planned move
+  BasisIlcParams ilc;           //!< the feedforward learned between dies
+
+  //! Ticks in one iteration (iteration_s / h_s, rounded).
+  int ticks_per_iteration() const;
+  //! Throws ConfigError "<prefix>.<field> = <value>: <rule>".
+  void validate(const std::string& prefix = "controller") const;
+};
+
+class PoiController {
+ public:
+  //! Not real-time safe: validates, allocates every buffer once.
+  explicit PoiController(const PoiControllerParams& params);
+
+  //! Not real-time safe (learns).  The camera moves to the die whose nominal
+  //! table-frame offset is d_nom_m: the ILC learns from the iteration just
+  //! finished, the estimator re-opens its bias, and the next tick() plans the move.
+  void begin_die(double d_nom_m);
+
+  //! Real-time safe.  A frame released by the vision pipeline (die coordinates
+  //! already converted to table coordinates by the caller).  With
+  //! ilc.error_source = smoothed it is also kept for the iteration's smoother.
+  void push_vision(const VisionSample& s);
+
+  //! Real-time safe.  One control tick: estimator, reference, PID, feedforward.
+  //! Returns the force command [N] to hold over the next period.
+  double tick(double z_encoder_m);
+
+  const PoiControllerParams& params() const { return p_; }
+  const MultiRateKalmanFilter& estimator() const { return kf_; }
+  const BasisFunctionIlc& ilc() const { return ilc_; }
+  double z_hat_m() const { return z_hat_; }    //!< estimated die position [m]
+  double r_m() const { return r_; }            //!< die reference [m]
+  double error_m() const { return e_; }        //!< z_hat - r [m]
+  double feedforward_n() const { return ff_; }
+  double u_n() const { return u_; }
+  int iteration_tick() const { return iter_k_; }
+
+ private:
+  PoiControllerParams p_;
+  MultiRateKalmanFilter kf_;
+  Pid pid_;
+  BasisFunctionIlc ilc_;
+  JerkLimitedTrajectory traj_;
+  double d_nom_ = 0.0, x_start_ = 0.0, L0_ = 0.0;
+  bool plan_pending_ = true;
+  int iter_k_ = 0;
+  double u_ = 0.0, z_hat_ = 0.0, r_ = 0.0, e_ = 0.0, ff_ = 0.0;
+  std::vector<BasisFunctionIlc::Psi> psi_;
+  std::vector<double> err_;
+  int recorded_ = 0;
+  // ilc.error_source = smoothed: the iteration's record for the RTS smoother.
+  TrialRecord record_;             //!< u, encoder, frames of the iteration (preallocated)
+  std::vector<double> r_rec_;      //!< reference per tick
+  std::int64_t ticks_ = 0;         //!< ticks since construction
+  std::int64_t die_start_tick_ = 0;
+  double v_start_ = 0.0;           //!< filter velocity at the iteration's first tick
+  //! e = (smoothed die position) - r over the recorded ticks.
+  std::vector<double> smoothed_error() const;
+};
+
+}  // namespace poi_motion

@@ -1,0 +1,147 @@
+#include "poi_motion/control/poi_controller.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+#include "poi_motion/validation.hpp"
+
+namespace poi_motion {
+
+namespace {
+const PoiControllerParams& validated(const PoiControllerParams& p) {
+  p.validate();
+  return p;
+}
+}  // namespace
+
+int PoiControllerParams::ticks_per_iteration() const {
+  return static_cast<int>(std::lround(iteration_s / h_s));
+}
+
+void PoiControllerParams::validate(const std::string& prefix) const {
+  const std::string p = prefix + ".";
+  require_positive(p + "h_s", h_s);
+  require_positive(p + "iteration_s", iteration_s);
+  require(iteration_s / h_s <= 1e9, p + "iteration_s", iteration_s, "gives more than 1e9 ticks per iteration");
+  require(std::fabs(iteration_s / h_s - ticks_per_iteration()) < 1e-6, p + "iteration_s", iteration_s,
+          "must be a whole number of periods h_s = " + format_value(h_s));
+  require_in_range(p + "target_m", target_m, -1.0, 1.0);
+  require(std::fabs(estimator.h_encoder_s - h_s) <= 1e-12 * h_s, p + "estimator.h_encoder_s", estimator.h_encoder_s,
+          "must equal h_s = " + format_value(h_s));
+  plant.validate(p + "plant");
+  estimator.validate(p + "estimator");
+  pid.validate(p + "pid");
+  trajectory.validate(p + "trajectory");
+  ilc.validate(p + "ilc");
+}
+
+PoiController::PoiController(const PoiControllerParams& params)
+    : p_(validated(params)),
+      kf_(p_.estimator),
+      pid_(p_.pid, p_.h_s),
+      ilc_(p_.ilc, discretize(p_.plant, p_.h_s), p_.pid),
+      psi_(static_cast<std::size_t>(p_.ticks_per_iteration())),
+      err_(static_cast<std::size_t>(p_.ticks_per_iteration())) {
+  if (p_.ilc.error_source == IlcErrorSource::kSmoothed) {
+    const std::size_t n = psi_.size();
+    record_.u_n.reserve(n);
+    record_.z_encoder_m.reserve(n);
+    record_.vision.reserve(n);
+    r_rec_.reserve(n);
+  }
+  if (p_.ilc.initial_from_model) {
+    // The model the estimator uses already knows the mass and the damping:
+    // the first die need not be moved by feedback alone.
+    BasisFunctionIlc::Theta t0 = BasisFunctionIlc::Theta::Zero();
+    t0(1) = p_.plant.mass_kg;
+    t0(2) = p_.plant.damping_n_s_per_m;
+    ilc_.set_theta(t0);
+  }
+}
+
+void PoiController::push_vision(const VisionSample& s) {
+  kf_.push_vision(s);
+  if (p_.ilc.error_source == IlcErrorSource::kSmoothed && record_.vision.size() < record_.vision.capacity()) {
+    // On the iteration's own clock (tick 0 at its first tick).
+    record_.vision.push_back({s.capture_time_s - static_cast<double>(die_start_tick_) * p_.h_s, s.position_m});
+  }
+}
+
+std::vector<double> PoiController::smoothed_error() const {
+  const SmoothedTrial st =
+      rts_smooth(p_.estimator, record_, Eigen::Vector3d(record_.z_encoder_m.front(), v_start_, 0.0));
+  std::vector<double> e(record_.u_n.size());
+  for (std::size_t k = 0; k < e.size(); ++k) {
+    const Eigen::Vector3d& x = st.x_smoothed[k];
+    e[k] = x(0) + x(2) + d_nom_ - r_rec_[k];
+  }
+  return e;
+}
+
+void PoiController::begin_die(double d_nom_m) {
+  if (recorded_ > 0) {
+    if (p_.ilc.enabled) {
+      const std::vector<BasisFunctionIlc::Psi> psi(psi_.begin(), psi_.begin() + recorded_);
+      if (p_.ilc.error_source == IlcErrorSource::kSmoothed && !record_.u_n.empty()) {
+        // Every tick's error from all of the iteration's frames, not only those
+        // that had arrived by then.
+        ilc_.learn(psi, smoothed_error());
+      } else {
+        ilc_.learn(psi, std::vector<double>(err_.begin(), err_.begin() + recorded_));
+      }
+    }
+    kf_.start_new_die();
+  }
+  d_nom_ = d_nom_m;
+  plan_pending_ = true;
+  recorded_ = 0;
+  record_.u_n.clear();
+  record_.z_encoder_m.clear();
+  record_.vision.clear();
+  r_rec_.clear();
+  die_start_tick_ = ticks_;
+}
+
+double PoiController::tick(double z_encoder_m) {
+  kf_.tick(u_, z_encoder_m);
+  const double b = kf_.poi_offset_m();
+  z_hat_ = kf_.poi_position_m() + d_nom_;
+  if (plan_pending_) {
+    // Closed form and allocation-free; the limits were validated at construction.
+    x_start_ = kf_.table_position_m();
+    L0_ = p_.target_m - (x_start_ + d_nom_ + b);
+    traj_ = JerkLimitedTrajectory::plan(0.0, L0_, p_.trajectory);
+    plan_pending_ = false;
+    iter_k_ = 0;
+  }
+  const Setpoint sp = traj_.at(iter_k_ * p_.h_s);
+  const double L = p_.target_m - (x_start_ + d_nom_ + b);
+  const double s = L0_ != 0.0 ? sp.p_m / L0_ : 1.0;
+  const double scale = L0_ != 0.0 ? L / L0_ : 0.0;
+  r_ = p_.target_m - (1.0 - s) * L;
+  e_ = z_hat_ - r_;
+  const double fb = pid_.update(e_);
+  const BasisFunctionIlc::Psi psi =
+      BasisFunctionIlc::basis(r_, sp.v_m_per_s * scale, sp.a_m_per_s2 * scale, sp.j_m_per_s3 * scale);
+  ff_ = ilc_.feedforward(psi);
+  u_ = std::clamp(fb + ff_, p_.pid.output_min_n, p_.pid.output_max_n);
+  if (recorded_ < static_cast<int>(psi_.size())) {
+    psi_[static_cast<std::size_t>(recorded_)] = psi;
+    err_[static_cast<std::size_t>(recorded_)] = e_;
+    ++recorded_;
+    if (p_.ilc.error_source == IlcErrorSource::kSmoothed) {
+      // The smoother's tick k: encoder at k, then u over (k, k+1]; its first
+      // state is the filter's velocity and the encoder's position.
+      if (record_.u_n.empty()) v_start_ = kf_.state()(1);
+      record_.z_encoder_m.push_back(z_encoder_m);
+      record_.u_n.push_back(u_);
+      r_rec_.push_back(r_);
+    }
+  }
+  ++iter_k_;
+  ++ticks_;
+  return u_;
+}
+
+}  // namespace poi_motion
