@@ -19,7 +19,7 @@ add_message_files(FILES
 generate_messages(DEPENDENCIES std_msgs sensor_msgs)
 catkin_package(
   INCLUDE_DIRS include
-  LIBRARIES poi_motion_core poi_motion_ros
+  LIBRARIES poi_motion_core poi_motion_sim poi_motion_ros
   CATKIN_DEPENDS message_runtime ${POI_ROS_COMPONENTS}
 )
 
@@ -33,7 +33,9 @@ pkg_check_modules(MATIO REQUIRED IMPORTED_TARGET matio)
 set(POI_MOTION_WARNINGS -Wall -Wextra -Werror)
 
 # ---------------------------------------------------------------------------
-# Core: everything that computes.  No ROS include, no ROS library.
+# Core: the controller and everything it computes with (control, estimation,
+# vision, learning, identification).  No ROS, no ODE, no matio, no simulator:
+# a user's own real-time application links this alone.
 add_library(poi_motion_core
   src/validation.cpp
   src/model.cpp
@@ -43,26 +45,44 @@ add_library(poi_motion_core
   src/estimation/complementary_filter.cpp
   src/control/pid.cpp
   src/control/trajectory.cpp
+  src/control/reference_task.cpp
   src/control/basis_ilc.cpp
   src/control/poi_controller.cpp
-  src/experiment/metrics.cpp
-  src/experiment/scenario.cpp
-  src/experiment/closed_loop.cpp
-  src/experiment/simulated_machine.cpp
-  src/sim/ode_table.cpp
-  src/sim/camera.cpp
   src/vision/die_localizer.cpp
-  src/io/mat_file.cpp
+  src/identification/frf.cpp
+  src/identification/plant_models.cpp
+  src/learning/lti.cpp
+  src/learning/rbf_ilc.cpp
+  src/learning/norm_optimal_ilc.cpp
+  src/learning/poi_learning.cpp
 )
 add_library(poi_motion::core ALIAS poi_motion_core)
 target_compile_features(poi_motion_core PUBLIC cxx_std_17)
 target_include_directories(poi_motion_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:include>)
-target_link_libraries(poi_motion_core PUBLIC Eigen3::Eigen ${OpenCV_LIBS} PRIVATE yaml-cpp PkgConfig::ODE PkgConfig::MATIO)
+target_link_libraries(poi_motion_core PUBLIC Eigen3::Eigen ${OpenCV_LIBS} PRIVATE yaml-cpp)
 target_include_directories(poi_motion_core SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 target_compile_options(poi_motion_core PRIVATE ${POI_MOTION_WARNINGS})
 set_target_properties(poi_motion_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+# Simulation: the ODE machines, the camera renderer, the scenario files, the
+# single-process runner and its metrics, .mat export.  The controller does
+# not need it.
+add_library(poi_motion_sim
+  src/sim/ode_table.cpp
+  src/sim/camera.cpp
+  src/experiment/metrics.cpp
+  src/experiment/scenario.cpp
+  src/experiment/closed_loop.cpp
+  src/experiment/simulated_machine.cpp
+  src/experiment/flexible_trial.cpp
+  src/io/mat_file.cpp
+)
+add_library(poi_motion::sim ALIAS poi_motion_sim)
+target_link_libraries(poi_motion_sim PUBLIC poi_motion::core PRIVATE yaml-cpp PkgConfig::ODE PkgConfig::MATIO)
+target_compile_options(poi_motion_sim PRIVATE ${POI_MOTION_WARNINGS})
+set_target_properties(poi_motion_sim PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 # ---------------------------------------------------------------------------
 # ROS 1 wrapper: thin nodes and nodelets over the core.  Debian's pluginlib is
@@ -81,7 +101,7 @@ add_library(poi_motion_ros
 target_include_directories(poi_motion_ros PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   ${catkin_INCLUDE_DIRS} /usr/include/pluginlib /usr/include/class_loader /usr/include/rcpputils /usr/include/rcutils)
-target_link_libraries(poi_motion_ros PUBLIC poi_motion::core ${catkin_LIBRARIES})
+target_link_libraries(poi_motion_ros PUBLIC poi_motion::sim ${catkin_LIBRARIES})
 target_compile_options(poi_motion_ros PRIVATE ${POI_MOTION_WARNINGS})
 add_dependencies(poi_motion_ros ${PROJECT_NAME}_generate_messages_cpp)
 foreach(node table_sim vision controller bag_recorder wirebonder_sim trial_controller rbf_ilc)
@@ -107,13 +127,13 @@ install(FILES scripts/poi_motion_msgs.py DESTINATION ${CATKIN_PACKAGE_BIN_DESTIN
 
 # Single-process closed-loop runner.
 add_executable(poi_run src/apps/poi_run.cpp)
-target_link_libraries(poi_run PRIVATE poi_motion::core)
+target_link_libraries(poi_run PRIVATE poi_motion::sim)
 target_compile_options(poi_run PRIVATE ${POI_MOTION_WARNINGS})
 # Executables live in lib/poi_motion, the core library in lib: runnable
 # without sourcing the workspace.
 set_target_properties(poi_run PROPERTIES INSTALL_RPATH "$ORIGIN/..")
 
-install(TARGETS poi_motion_core
+install(TARGETS poi_motion_core poi_motion_sim
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION})
 install(TARGETS poi_run RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
@@ -128,7 +148,7 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
 
   function(poi_add_gtest name)
     add_executable(${name} ${ARGN})
-    target_link_libraries(${name} PRIVATE poi_motion::core GTest::gtest GTest::gtest_main)
+    target_link_libraries(${name} PRIVATE poi_motion::sim GTest::gtest GTest::gtest_main)
     target_compile_options(${name} PRIVATE ${POI_MOTION_WARNINGS})
     target_compile_definitions(${name} PRIVATE
       POI_MOTION_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
@@ -160,6 +180,10 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
   add_executable(poi_filter_tool src/apps/poi_filter_tool.cpp)
   target_link_libraries(poi_filter_tool PRIVATE poi_motion::core)
   target_compile_options(poi_filter_tool PRIVATE ${POI_MOTION_WARNINGS})
+  # The layout: src/ mirrors include/, the core needs no simulator, ROS, ODE or matio.
+  add_test(NAME test_layout
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_layout.py ${CMAKE_CURRENT_SOURCE_DIR}
+            $<TARGET_FILE:poi_motion_core>)
   add_test(NAME test_complementary_scipy
     COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_complementary_scipy.py
             $<TARGET_FILE:poi_filter_tool>)
@@ -193,14 +217,14 @@ if(POI_MOTION_BUILD_BENCHMARKS)
   find_package(benchmark QUIET)
   if(benchmark_FOUND)
     add_executable(bench_tick test/benchmark/bench_tick.cpp)
-    target_link_libraries(bench_tick PRIVATE poi_motion::core benchmark::benchmark)
+    target_link_libraries(bench_tick PRIVATE poi_motion::sim benchmark::benchmark)
     target_compile_options(bench_tick PRIVATE ${POI_MOTION_WARNINGS})
     set_target_properties(bench_tick PROPERTIES INSTALL_RPATH "$ORIGIN/..")
     install(TARGETS bench_tick RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
   endif()
   # Localiser accuracy and latency over rendered frames (prints rows).
   add_executable(bench_vision test/benchmark/bench_vision.cpp)
-  target_link_libraries(bench_vision PRIVATE poi_motion::core)
+  target_link_libraries(bench_vision PRIVATE poi_motion::sim)
   target_compile_options(bench_vision PRIVATE ${POI_MOTION_WARNINGS})
   set_target_properties(bench_vision PROPERTIES INSTALL_RPATH "$ORIGIN/..")
   install(TARGETS bench_vision RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})

@@ -1,13 +1,9 @@
 # Flexible machine trials and frequency-response identification (seed 001).
 # Included at the end of CMakeLists.txt.
-target_sources(poi_motion_core PRIVATE
-  src/experiment/flexible_trial.cpp
-  src/identification/frf.cpp
-)
 
 # FRF experiment on the default flexible machine, fit, models file and CSV.
 add_executable(poi_identify src/apps/poi_identify.cpp)
-target_link_libraries(poi_identify PRIVATE poi_motion::core)
+target_link_libraries(poi_identify PRIVATE poi_motion::sim)
 target_compile_options(poi_identify PRIVATE ${POI_MOTION_WARNINGS})
 set_target_properties(poi_identify PROPERTIES INSTALL_RPATH "$ORIGIN/..")
 install(TARGETS poi_identify RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})

@@ -1,11 +1,6 @@
 # Learning (seed 001): rational-basis ILC, polynomial-basis and norm-optimal
 # baselines.  Included at the end of CMakeLists.txt.
 
-target_sources(poi_motion_core PRIVATE
-  src/learning/lti.cpp
-  src/learning/rbf_ilc.cpp
-  src/learning/norm_optimal_ilc.cpp
-)
 
 if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
   poi_add_gtest(test_rbf_ilc test/test_rbf_ilc.cpp)

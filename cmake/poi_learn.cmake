@@ -1,8 +1,7 @@
 # Seed 001's learning experiments: the glue shared by poi_learn and the ROS
 # RBF-ILC node, and the single-process runner.
-target_sources(poi_motion_core PRIVATE src/learning/poi_learning.cpp)
 add_executable(poi_learn src/apps/poi_learn.cpp)
-target_link_libraries(poi_learn PRIVATE poi_motion::core)
+target_link_libraries(poi_learn PRIVATE poi_motion::sim)
 target_compile_options(poi_learn PRIVATE ${POI_MOTION_WARNINGS})
 set_target_properties(poi_learn PROPERTIES INSTALL_RPATH "$ORIGIN/..")
 install(TARGETS poi_learn RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})

@@ -92,7 +92,7 @@ TEST(LearningConfig, BadEntriesNameTheKey) {
 
 TEST(PoiLearning, FusedEstimateSeesThePointOfInterest) {
   Fixture fx;
-  const PoiLearner learner(fx.setup, fx.models, fx.cfg);
+  const PoiLearner learner(learning_loop(fx.setup), fx.models, fx.cfg);
   const FlexibleTrial tr =
       run_flexible_trial(fx.setup.machine, fx.ref, learner.feedforward(learner.initial(), fx.ref), 1);
   const std::vector<double> z_hat = learner.fused_poi(tr.y_m, tr.acc_m_per_s2);
@@ -114,7 +114,7 @@ TEST(PoiLearning, ErrorSignalIsTheChosenOne) {
   for (LearningSignal s : {LearningSignal::kEncoder, LearningSignal::kFused, LearningSignal::kTrue}) {
     LearningConfig c = fx.cfg;
     c.signal = s;
-    const PoiLearner learner(fx.setup, fx.models, c);
+    const PoiLearner learner(learning_loop(fx.setup), fx.models, c);
     const std::vector<double> z_hat = learner.fused_poi(tr.y_m, tr.acc_m_per_s2);
     const std::vector<double> e = learner.error_signal(signals_of(tr), z_hat);
     const std::vector<double>& z = s == LearningSignal::kEncoder ? tr.y_m : s == LearningSignal::kFused ? z_hat : tr.z_true_m;
@@ -123,7 +123,7 @@ TEST(PoiLearning, ErrorSignalIsTheChosenOne) {
   // On a real machine there is no z: asking for it is an error, not a zero.
   LearningConfig c = fx.cfg;
   c.signal = LearningSignal::kTrue;
-  const PoiLearner learner(fx.setup, fx.models, c);
+  const PoiLearner learner(learning_loop(fx.setup), fx.models, c);
   TrialSignals t = signals_of(tr);
   t.z_true_m = nullptr;
   EXPECT_THROW(learner.error_signal(t, tr.y_m), ConfigError);
@@ -142,7 +142,7 @@ TEST(PoiLearning, Fig7FusedBeatsEncoderAndNearsTheTrueOptimum) {
     for (LearningSignal s : {LearningSignal::kEncoder, LearningSignal::kFused, LearningSignal::kTrue}) {
       LearningConfig c = fx.cfg;
       c.signal = s;
-      const PoiLearner learner(fx.setup, fx.models, c);
+      const PoiLearner learner(learning_loop(fx.setup), fx.models, c);
       FeedforwardParameters p = learner.initial();
       const std::vector<double> e = learn(fx, learner, fx.ref, trials, &p);
       std::printf("[ measured ] seed %llu, minimising %-7s: ||r - z||_2 per trial",
@@ -170,14 +170,14 @@ TEST(PoiLearning, DeflectionCorrectionReachesTheTrueOptimum) {
   corrected.k_max = fx.cfg.k_max;
   const FlexibleTrial tr =
       run_flexible_trial(fx.setup.machine, fx.ref, std::vector<double>(fx.ref.size(), 0.0), 1);
-  const double plain = norm2(minus(PoiLearner(fx.setup, fx.models, fx.cfg).fused_poi(tr.y_m, tr.acc_m_per_s2), tr.z_true_m));
-  const double with = norm2(minus(PoiLearner(fx.setup, fx.models, corrected).fused_poi(tr.y_m, tr.acc_m_per_s2), tr.z_true_m));
+  const double plain = norm2(minus(PoiLearner(learning_loop(fx.setup), fx.models, fx.cfg).fused_poi(tr.y_m, tr.acc_m_per_s2), tr.z_true_m));
+  const double with = norm2(minus(PoiLearner(learning_loop(fx.setup), fx.models, corrected).fused_poi(tr.y_m, tr.acc_m_per_s2), tr.z_true_m));
   double last[2] = {0, 0};
   int i = 0;
   for (LearningSignal s : {LearningSignal::kFused, LearningSignal::kTrue}) {
     LearningConfig c = corrected;
     c.signal = s;
-    const PoiLearner learner(fx.setup, fx.models, c);
+    const PoiLearner learner(learning_loop(fx.setup), fx.models, c);
     FeedforwardParameters p = learner.initial();
     last[i++] = learn(fx, learner, fx.ref, 3, &p).back();
   }
@@ -224,7 +224,7 @@ TEST(PoiLearning, EveryShippedConfigurationLearnsMonotonically) {
     LearningConfig c = load_learning_config(kConfig + mc.file, fx.setup.machine.h_s);
     c.method = mc.method;
     c.signal = mc.signal;
-    const PoiLearner learner(fx.setup, fx.models, c);
+    const PoiLearner learner(learning_loop(fx.setup), fx.models, c);
     FeedforwardParameters p = learner.initial();
     std::vector<double> f = learner.feedforward(p, fx.ref);
     std::vector<double> e_min, e_true;
@@ -258,7 +258,7 @@ TEST(PoiLearning, EveryShippedConfigurationLearnsMonotonically) {
 
 TEST(PoiLearning, LearnedThetaCarriesToAnotherTask) {
   Fixture fx;
-  const PoiLearner learner(fx.setup, fx.models, fx.cfg);
+  const PoiLearner learner(learning_loop(fx.setup), fx.models, fx.cfg);
   FeedforwardParameters p = learner.initial();
   learn(fx, learner, fx.ref, 3, &p);
   const Reference second = generate_reference(fx.setup.second_task, fx.setup.machine.h_s);

@@ -31,6 +31,7 @@
 #include <poi_motion/TrialData.h>
 #include <ros/ros.h>
 
+#include "poi_motion/experiment/flexible_trial.hpp"
 #include "poi_motion/learning/poi_learning.hpp"
 
 namespace poi_motion_ros {

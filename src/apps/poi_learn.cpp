@@ -204,7 +204,7 @@ int main(int argc, char** argv) {
       if (!section('1') && !(section('2') && s == LearningSignal::kFused)) continue;
       LearningConfig c = cfg;
       c.signal = s;
-      const PoiLearner learner(setup, models, c);
+      const PoiLearner learner(learning_loop(setup), models, c);
       const std::string name = std::string("rbf_") + to_string(s);
       runs[name] = learn(setup, learner, ref, name, "default", cfg.trials, seed, learner.initial(), false);
       if (!o.quiet) print_rows(runs[name].rows);
@@ -234,7 +234,7 @@ int main(int argc, char** argv) {
       std::printf("\n2. Task flexibility (fused): theta learned on the default task, run on the second task\n");
       LearningConfig c = cfg;
       c.signal = LearningSignal::kFused;
-      const PoiLearner learner(setup, models, c);
+      const PoiLearner learner(learning_loop(setup), models, c);
       Run rigid = learn(setup, learner, ref2, "rigid_body", "second", 1, seed + 7, learner.initial(), false);
       Run carried = learn(setup, learner, ref2, "carried_theta", "second", 1, seed + 7, runs["rbf_fused"].final_p, false);
       Run relearned = learn(setup, learner, ref2, "relearned", "second", cfg.trials, seed + 7, learner.initial(), false);
@@ -256,7 +256,7 @@ int main(int argc, char** argv) {
       LearningConfig c = cfg;
       c.method = m;
       c.signal = LearningSignal::kFused;
-      const PoiLearner learner(setup, models, c);
+      const PoiLearner learner(learning_loop(setup), models, c);
       const std::string name = to_string(m) + std::string("_fused");
       runs[name] = learn(setup, learner, ref, name, "default", cfg.trials, seed, learner.initial(), false);
       if (!o.quiet) print_rows(runs[name].rows);

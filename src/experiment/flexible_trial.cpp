@@ -21,125 +21,6 @@
 namespace poi_motion {
 
 // ---------------------------------------------------------------------------
-// Reference tasks
-
-JerkLimits MoveSegment::limits() const {
-  JerkLimits l;
-  l.v_max_m_per_s = v_max_m_per_s;
-  l.a_max_m_per_s2 = a_max_m_per_s2;
-  l.j_max_m_per_s3 = j_max_m_per_s3;
-  return l;
-}
-
-void MoveSegment::validate(const std::string& prefix) const {
-  const std::string p = prefix + ".";
-  require(std::isfinite(distance_m) && std::fabs(distance_m) <= 10.0, p + "distance_m", distance_m,
-          "must be finite with |distance| <= 10 m");
-  require_positive(p + "v_max_m_per_s", v_max_m_per_s);
-  require_positive(p + "a_max_m_per_s2", a_max_m_per_s2);
-  require_positive(p + "j_max_m_per_s3", j_max_m_per_s3);
-  require_non_negative(p + "dwell_s", dwell_s);
-}
-
-void ReferenceTask::validate(const std::string& prefix) const {
-  const std::string p = prefix + ".";
-  require(!moves.empty() && moves.size() <= 1000, p + "moves (length)", static_cast<double>(moves.size()),
-          "must hold between 1 and 1000 moves");
-  require(std::isfinite(start_m) && std::fabs(start_m) <= 10.0, p + "start_m", start_m,
-          "must be finite with |start| <= 10 m");
-  require_non_negative(p + "lead_in_s", lead_in_s);
-  for (std::size_t i = 0; i < moves.size(); ++i) moves[i].validate(p + "moves[" + std::to_string(i) + "]");
-}
-
-namespace {
-
-MoveSegment move(double distance_mm, double v, double a, double j, double dwell_ms) {
-  MoveSegment m;
-  m.distance_m = distance_mm * 1e-3;
-  m.v_max_m_per_s = v;
-  m.a_max_m_per_s2 = a;
-  m.j_max_m_per_s3 = j;
-  m.dwell_s = dwell_ms * 1e-3;
-  return m;
-}
-
-}  // namespace
-
-ReferenceTask default_task() {
-  ReferenceTask t;
-  t.name = "four_moves";
-  t.start_m = 0.0;
-  t.lead_in_s = 0.02;
-  // Jerk time a / j = 1 ms in every move: the acceleration switches within a
-  // sixth of the 5.9 ms resonance period, so each move rings the POI.
-  t.moves = {move(2.0, 0.25, 10.0, 1.0e4, 50.0), move(-0.5, 0.25, 25.0, 2.5e4, 50.0),
-             move(5.0, 0.25, 5.0, 5.0e3, 50.0), move(-1.0, 0.25, 40.0, 4.0e4, 50.0)};
-  return t;
-}
-
-ReferenceTask second_task() {
-  ReferenceTask t;
-  t.name = "three_moves";
-  t.start_m = 0.0;
-  t.lead_in_s = 0.015;
-  t.moves = {move(3.0, 0.3, 20.0, 3.0e4, 40.0), move(-4.5, 0.3, 8.0, 1.6e4, 60.0), move(1.5, 0.3, 30.0, 6.0e4, 45.0)};
-  return t;
-}
-
-Reference generate_reference(const ReferenceTask& task, double h_s) {
-  task.validate("task");
-  require_positive("h_s", h_s);
-  std::vector<JerkLimitedTrajectory> plans;
-  std::vector<double> starts;
-  double p = task.start_m, t = task.lead_in_s;
-  for (const MoveSegment& m : task.moves) {
-    plans.push_back(JerkLimitedTrajectory::plan(p, p + m.distance_m, m.limits()));
-    starts.push_back(t);
-    t += plans.back().duration_s() + m.dwell_s;
-    p += m.distance_m;
-  }
-  const double total = t;
-  require(total / h_s <= 1e8, "task (duration)", total, "gives more than 1e8 samples at h");
-  const std::size_t n = static_cast<std::size_t>(std::ceil(total / h_s - 1e-9)) + 1;
-  Reference ref;
-  ref.h_s = h_s;
-  ref.t_s.resize(n);
-  ref.r_m.resize(n);
-  ref.v_m_per_s.resize(n);
-  ref.a_m_per_s2.resize(n);
-  ref.j_m_per_s3.resize(n);
-  for (std::size_t i = 0; i < plans.size(); ++i) {
-    ref.move_start_s.push_back(starts[i]);
-    ref.move_end_s.push_back(starts[i] + plans[i].duration_s());
-  }
-  std::size_t seg = 0;
-  for (std::size_t k = 0; k < n; ++k) {
-    const double tk = static_cast<double>(k) * h_s;
-    while (seg + 1 < plans.size() && tk >= starts[seg + 1]) ++seg;
-    Setpoint sp;
-    if (tk < starts[0]) {
-      sp.p_m = task.start_m;
-    } else {
-      sp = plans[seg].at(tk - starts[seg]);
-    }
-    ref.t_s[k] = tk;
-    ref.r_m[k] = sp.p_m;
-    ref.v_m_per_s[k] = sp.v_m_per_s;
-    ref.a_m_per_s2[k] = sp.a_m_per_s2;
-    ref.j_m_per_s3[k] = sp.j_m_per_s3;
-  }
-  return ref;
-}
-
-std::vector<double> rigid_body_feedforward(const Reference& ref, double kv_n_s_per_m, double ka_kg) {
-  require_finite("kv_n_s_per_m", kv_n_s_per_m);
-  require_finite("ka_kg", ka_kg);
-  std::vector<double> f(ref.size());
-  for (std::size_t k = 0; k < f.size(); ++k) f[k] = kv_n_s_per_m * ref.v_m_per_s[k] + ka_kg * ref.a_m_per_s2[k];
-  return f;
-}
-
-// ---------------------------------------------------------------------------
 // The machine
 
 void FlexibleSensorParams::validate(const std::string& prefix) const {
@@ -340,32 +221,6 @@ ReferenceTask parse_task(const YAML::Node& node, const std::string& path, const 
   return t;
 }
 
-std::vector<DecadeError> parse_decades(const YAML::Node& node, const std::string& path) {
-  std::vector<DecadeError> out;
-  if (!Section::present(node)) return out;
-  if (!node.IsSequence()) throw ConfigError(path + ": must be a list of {f_lo_hz, f_hi_hz, lines, rms_rel, max_rel}");
-  for (std::size_t i = 0; i < node.size(); ++i) {
-    Section s(node[i], path + "[" + std::to_string(i) + "]");
-    DecadeError e;
-    e.f_lo_hz = s.required_number("f_lo_hz", 1.0, 0.0, 1e9);
-    e.f_hi_hz = s.required_number("f_hi_hz", 1.0, 0.0, 1e9);
-    e.lines = static_cast<std::size_t>(s.integer("lines", 0.0, 0.0, 1e9));
-    e.rms_rel = s.required_number("rms_rel", 1.0, 0.0, 1e12);
-    e.max_rel = s.required_number("max_rel", 1.0, 0.0, 1e12);
-    s.finish();
-    out.push_back(e);
-  }
-  return out;
-}
-
-std::string num(double x) { return format_value(x); }
-
-std::string list(const std::vector<double>& v) {
-  std::string s = "[";
-  for (std::size_t i = 0; i < v.size(); ++i) s += (i ? ", " : "") + num(v[i]);
-  return s + "]";
-}
-
 }  // namespace
 
 void FlexibleSetup::validate() const {
@@ -453,99 +308,23 @@ FlexibleSetup load_flexible_setup(const std::string& path) {
   return parse_flexible_setup(read_file(path), path);
 }
 
-std::string flexible_models_yaml(const FlexibleModels& m, const std::vector<std::string>& header_comment) {
-  std::ostringstream o;
-  for (const std::string& line : header_comment) o << (line.empty() ? "#" : "# " + line) << "\n";
-  const TwoMassParams& p = m.continuous;
-  const ContinuousTf gy = p.encoder_tf(), gz = p.poi_tf();
-  o << "models:\n";
-  o << "  h_s: " << num(m.h_s) << "\n";
-  o << "  # P^y: force [N] -> encoder position [m]; b(z^-1) / a(z^-1), ascending powers of z^-1\n";
-  o << "  encoder:\n";
-  o << "    num: " << list(m.encoder.b) << "\n";
-  o << "    den: " << list(m.encoder.a) << "\n";
-  o << "  # P^z: force [N] -> point-of-interest position [m]; b(z^-1) / a(z^-1)\n";
-  o << "  poi:\n";
-  o << "    num: " << list(m.poi.b) << "\n";
-  o << "    den: " << list(m.poi.a) << "\n";
-  o << "  # Fitted two-mass model; the discrete models are its exact ZOH discretisation at h_s\n";
-  o << "  continuous:\n";
-  o << "    table_mass_kg: " << num(p.table_mass_kg) << "\n";
-  o << "    table_damping_n_s_per_m: " << num(p.table_damping_n_s_per_m) << "\n";
-  o << "    poi_mass_kg: " << num(p.poi_mass_kg) << "\n";
-  o << "    poi_stiffness_n_per_m: " << num(p.poi_stiffness_n_per_m) << "\n";
-  o << "    poi_damping_n_s_per_m: " << num(p.poi_damping_n_s_per_m) << "\n";
-  o << "    total_mass_kg: " << num(p.total_mass_kg()) << "  # informational\n";
-  o << "    resonance_hz: " << num(p.resonance_hz()) << "  # informational\n";
-  o << "    antiresonance_hz: " << num(p.antiresonance_hz()) << "  # informational\n";
-  o << "    damping_ratio: " << num(p.damping_ratio()) << "  # informational\n";
-  o << "    # num(s) / den(s), descending powers of s (informational)\n";
-  o << "    encoder: {num_s: " << list(gy.num) << ", den_s: " << list(gy.den) << "}\n";
-  o << "    poi: {num_s: " << list(gz.num) << ", den_s: " << list(gz.den) << "}\n";
-  auto decades = [&o](const char* key, const std::vector<DecadeError>& v) {
-    o << "  " << key << ":\n";
-    if (v.empty()) o << "    []\n";
-    for (const DecadeError& e : v)
-      o << "    - {f_lo_hz: " << num(e.f_lo_hz) << ", f_hi_hz: " << num(e.f_hi_hz) << ", lines: " << e.lines
-        << ", rms_rel: " << num(e.rms_rel) << ", max_rel: " << num(e.max_rel) << "}\n";
-  };
-  o << "# Relative fit error |model / measured - 1| per decade: encoder vs Y/U, poi vs the accelerometer's A/U\n";
-  o << "fit:\n";
-  decades("encoder", m.encoder_fit_error);
-  decades("poi_accelerometer", m.poi_fit_error);
-  return o.str();
+TrialSignals signals_of(const FlexibleTrial& t) {
+  TrialSignals s;
+  s.r_m = &t.r_m;
+  s.v_ref_m_per_s = &t.v_ref_m_per_s;
+  s.a_ref_m_per_s2 = &t.a_ref_m_per_s2;
+  s.f_n = &t.f_n;
+  s.y_m = &t.y_m;
+  s.acc_m_per_s2 = &t.acc_m_per_s2;
+  s.z_true_m = &t.z_true_m;
+  return s;
 }
 
-FlexibleModels parse_flexible_models(const std::string& yaml_text, const std::string& source) {
-  const YAML::Node root = load_yaml(yaml_text, source);
-  FlexibleModels m;
-  m.source = source;
-  Section top(root, "");
-  const YAML::Node models = top.get("models");
-  if (!Section::present(models)) throw ConfigError("models: missing (h_s, encoder, poi, continuous)");
-  Section ms(models, "models");
-  m.h_s = ms.required_number("h_s", 1.0, 1e-9, 10.0);
-  auto tf = [&ms](const std::string& key) {
-    const YAML::Node n = ms.get(key);
-    if (!Section::present(n)) throw ConfigError(ms.key_path(key) + ": missing ({num: [...], den: [...]})");
-    Section s(n, ms.key_path(key));
-    TransferFunction t;
-    t.b = s.required_numbers("num", -1e300, 1e300, 1, 100);
-    t.a = s.required_numbers("den", -1e300, 1e300, 1, 100);
-    s.finish();
-    require(t.a[0] != 0.0, s.key_path("den[0]"), t.a[0], "must be != 0");
-    return t;
-  };
-  m.encoder = tf("encoder");
-  m.poi = tf("poi");
-  const YAML::Node cont = ms.get("continuous");
-  if (!Section::present(cont)) throw ConfigError("models.continuous: missing (the fitted physical parameters)");
-  Section cs(cont, "models.continuous");
-  TwoMassParams& p = m.continuous;
-  p.table_mass_kg = cs.required_number("table_mass_kg", 1.0, 1e-9, 1e9);
-  p.table_damping_n_s_per_m = cs.required_number("table_damping_n_s_per_m", 1.0, 0.0, 1e12);
-  p.poi_mass_kg = cs.required_number("poi_mass_kg", 1.0, 1e-9, 1e9);
-  p.poi_stiffness_n_per_m = cs.required_number("poi_stiffness_n_per_m", 1.0, 1e-9, 1e15);
-  p.poi_damping_n_s_per_m = cs.required_number("poi_damping_n_s_per_m", 1.0, 0.0, 1e12);
-  // Informational keys: accepted, recomputed from the parameters when needed.
-  for (const char* key : {"total_mass_kg", "resonance_hz", "antiresonance_hz", "damping_ratio", "encoder", "poi"})
-    cs.get(key);
-  cs.finish();
-  ms.finish();
-  const YAML::Node fit = top.get("fit");
-  if (Section::present(fit)) {
-    Section fs(fit, "fit");
-    m.encoder_fit_error = parse_decades(fs.get("encoder"), "fit.encoder");
-    m.poi_fit_error = parse_decades(fs.get("poi_accelerometer"), "fit.poi_accelerometer");
-    fs.finish();
-  }
-  top.finish();
-  p.validate("models.continuous");
-  return m;
-}
-
-FlexibleModels load_flexible_models(const std::string& path) {
-  return parse_flexible_models(read_file(path), path);
+LearningLoop learning_loop(const FlexibleSetup& setup) {
+  LearningLoop l;
+  l.h_s = setup.machine.h_s;
+  l.pid = setup.machine.pid;
+  return l;
 }
 
 }  // namespace poi_motion

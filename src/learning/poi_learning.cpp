@@ -157,18 +157,6 @@ LearningConfig load_learning_config(const std::string& path, double h_s) {
   return parse_learning_config(detail::read_file(path), path, h_s);
 }
 
-TrialSignals signals_of(const FlexibleTrial& t) {
-  TrialSignals s;
-  s.r_m = &t.r_m;
-  s.v_ref_m_per_s = &t.v_ref_m_per_s;
-  s.a_ref_m_per_s2 = &t.a_ref_m_per_s2;
-  s.f_n = &t.f_n;
-  s.y_m = &t.y_m;
-  s.acc_m_per_s2 = &t.acc_m_per_s2;
-  s.z_true_m = &t.z_true_m;
-  return s;
-}
-
 namespace {
 
 RbfIlcParams rbf_params(const LearningConfig& c, const TransferFunction& g) {
@@ -185,10 +173,11 @@ RbfIlcParams rbf_params(const LearningConfig& c, const TransferFunction& g) {
   return p;
 }
 
-TransferFunction learning_model(const FlexibleSetup& setup, const FlexibleModels& models, LearningSignal s) {
-  require(std::fabs(models.h_s - setup.machine.h_s) <= 1e-12 * setup.machine.h_s, "models.h_s", models.h_s,
-          "must equal machine.h_s = " + format_value(setup.machine.h_s));
-  const TransferFunction c = pid_controller(setup.machine.pid, setup.machine.h_s);
+TransferFunction learning_model(const LearningLoop& loop, const FlexibleModels& models, LearningSignal s) {
+  require_positive("machine.h_s", loop.h_s);
+  require(std::fabs(models.h_s - loop.h_s) <= 1e-12 * loop.h_s, "models.h_s", models.h_s,
+          "must equal machine.h_s = " + format_value(loop.h_s));
+  const TransferFunction c = pid_controller(loop.pid, loop.h_s);
   return s == LearningSignal::kEncoder ? process_sensitivity(models.encoder, c)
                                        : inferential_process_sensitivity(models.encoder, models.poi, c);
 }
@@ -201,9 +190,9 @@ void require_length(const std::vector<double>* v, std::size_t n, const char* nam
 
 }  // namespace
 
-PoiLearner::PoiLearner(const FlexibleSetup& setup, const FlexibleModels& models, const LearningConfig& config)
+PoiLearner::PoiLearner(const LearningLoop& loop, const FlexibleModels& models, const LearningConfig& config)
     : cfg_((config.validate(), config)),
-      g_(learning_model(setup, models, config.signal)),
+      g_(learning_model(loop, models, config.signal)),
       rbf_(rbf_params(config, g_)),
       fusion_(config.fusion),
       fitted_(models.continuous) {}

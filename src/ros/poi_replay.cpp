@@ -56,6 +56,7 @@
 
 #include "poi_motion/estimation/multirate_kf.hpp"
 #include "poi_motion/experiment/scenario.hpp"
+#include "poi_motion/experiment/flexible_trial.hpp"
 #include "poi_motion/learning/poi_learning.hpp"
 #include "poi_motion/validation.hpp"
 #include "poi_motion_ros/rbf_ilc_ros.hpp"
@@ -272,7 +273,7 @@ int run_learning(const std::string& bag_path, const std::map<std::string, std::s
   const FlexibleModels models = load_flexible_models(get("models", "config/flexible_models.yaml"));
   LearningConfig cfg = load_learning_config(get("learning", ""), setup.machine.h_s);
   if (o.count("error")) cfg.signal = parse_learning_signal(o.at("error"), "--error");
-  const PoiLearner learner(setup, models, cfg);
+  const PoiLearner learner(learning_loop(setup), models, cfg);
   rosbag::Bag bag(bag_path, rosbag::bagmode::Read);
   poi_motion::TrialData::ConstPtr last;
   std::size_t trials = 0;

@@ -50,7 +50,7 @@ RbfIlcRos::RbfIlcRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pn
       throw poi_motion::ConfigError(cfg.source + ": learning.method = 'norm_optimal': the node hands theta to the "
                                     "controller; norm-optimal ILC has no theta (use poi_learn)");
     }
-    learner_ = std::make_unique<poi_motion::PoiLearner>(setup, models, cfg);
+    learner_ = std::make_unique<poi_motion::PoiLearner>(poi_motion::learning_loop(setup), models, cfg);
     report_ = optional_param<std::string>(pnh_, "report", "", "a folder path");
     bag_ = optional_param<std::string>(pnh_, "bag", "", "a .bag path");
   } catch (const std::exception& e) {

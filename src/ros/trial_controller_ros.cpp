@@ -25,7 +25,7 @@ TrialControllerRos::TrialControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh)
     task_name_ = optional_param<std::string>(pnh_, "task", "default", "a string");
     ref_ = poi_motion::generate_reference(poi_motion::select_task(setup_, task_name_, pnh_.resolveName("task")),
                                           setup_.machine.h_s);
-    learner_ = std::make_unique<poi_motion::PoiLearner>(setup_, models, cfg);
+    learner_ = std::make_unique<poi_motion::PoiLearner>(poi_motion::learning_loop(setup_), models, cfg);
     learn_ = optional_param(pnh_, "learn", learn_, "a bool");
     poi_motion::FeedforwardParameters p0 = learner_->initial();
     const std::vector<double> theta0 = optional_param(pnh_, "initial_theta", std::vector<double>{}, "a list of numbers");

@@ -40,69 +40,16 @@
 #include <vector>
 
 #include "poi_motion/control/pid.hpp"
+#include "poi_motion/control/reference_task.hpp"
 #include "poi_motion/control/trajectory.hpp"
 #include "poi_motion/estimation/complementary_filter.hpp"
 #include "poi_motion/identification/frf.hpp"
+#include "poi_motion/identification/plant_models.hpp"
+#include "poi_motion/learning/poi_learning.hpp"
 #include "poi_motion/sim/ode_table.hpp"
 #include "poi_motion/statistics.hpp"
 
 namespace poi_motion {
-
-// ---------------------------------------------------------------------------
-// Reference tasks
-
-//! One jerk-limited point-to-point move, relative to where the previous one ended.
-struct MoveSegment {
-  double distance_m = 1e-3;          //!< signed move length [m], |.| <= 10
-  double v_max_m_per_s = 0.25;       //!< velocity limit [m/s], > 0
-  double a_max_m_per_s2 = 10.0;      //!< acceleration limit [m/s^2], > 0
-  double j_max_m_per_s3 = 1.0e4;     //!< jerk limit [m/s^3], > 0
-  double dwell_s = 0.05;             //!< rest after the move [s], >= 0
-
-  //! The move's limits as JerkLimits.
-  JerkLimits limits() const;
-  //! Throws ConfigError "<prefix>.<field> = <value>: <rule>".
-  void validate(const std::string& prefix = "move") const;
-};
-
-//! A concatenation of moves (the seed's Fig. 5 kind of task).
-struct ReferenceTask {
-  std::string name = "task";          //!< label
-  double start_m = 0.0;               //!< position at rest before the first move [m]
-  double lead_in_s = 0.02;            //!< rest before the first move [s], >= 0
-  std::vector<MoveSegment> moves;     //!< at least one, at most 1000
-
-  //! Throws ConfigError naming the field (moves as <prefix>.moves[i].<field>).
-  void validate(const std::string& prefix = "task") const;
-};
-
-//! Fig. 5 of seed 001: four moves, different distances and accelerations.
-ReferenceTask default_task();
-//! A different three-move task (other distances, accelerations, jerks, dwells).
-ReferenceTask second_task();
-
-//! The reference sampled at t = k h, k = 0 .. N-1.
-struct Reference {
-  double h_s = 0.0;                    //!< sample period [s]
-  std::vector<double> t_s;             //!< k h [s]
-  std::vector<double> r_m;             //!< position r [m]
-  std::vector<double> v_m_per_s;       //!< r' [m/s] (continuous-time derivative at k h)
-  std::vector<double> a_m_per_s2;      //!< r'' [m/s^2]
-  std::vector<double> j_m_per_s3;      //!< r''' [m/s^3]
-  std::vector<double> move_start_s;    //!< start time of each move [s]
-  std::vector<double> move_end_s;      //!< end time of each move (before its dwell) [s]
-
-  //! Number of samples N.
-  std::size_t size() const { return r_m.size(); }
-};
-
-//! Samples the task at h_s: N = ceil(T / h) + 1 samples, T = lead_in + sum
-//! (move + dwell), so the last sample is at rest at start + sum distances.
-//! Throws ConfigError.
-Reference generate_reference(const ReferenceTask& task, double h_s);
-
-//! Rigid-body feedforward f = kv r' + ka r'' [N] (seed eq. 19 without F(theta)).
-std::vector<double> rigid_body_feedforward(const Reference& ref, double kv_n_s_per_m, double ka_kg);
 
 // ---------------------------------------------------------------------------
 // The machine
@@ -244,23 +191,10 @@ FlexibleSetup load_flexible_setup(const std::string& path);
 const ReferenceTask& select_task(const FlexibleSetup& setup, const std::string& name,
                                  const std::string& key = "task");
 
-//! The fitted models file config/flexible_models.yaml (written by poi_identify).
-struct FlexibleModels {
-  std::string source = "<memory>";  //!< file it came from
-  double h_s = 125e-6;              //!< sample period of the discrete models [s]
-  TransferFunction encoder;         //!< P^y: force [N] -> encoder [m], b/a in z^-1
-  TransferFunction poi;             //!< P^z: force [N] -> POI [m], b/a in z^-1
-  TwoMassParams continuous;         //!< fitted physical parameters
-  std::vector<DecadeError> encoder_fit_error;  //!< per decade, model vs measured Y/U
-  std::vector<DecadeError> poi_fit_error;      //!< per decade, model vs measured A/U
-};
-
-//! The YAML text of the models file; header_comment lines are written first,
-//! each prefixed with "# ".  Numbers round-trip exactly (17 digits).
-std::string flexible_models_yaml(const FlexibleModels& models, const std::vector<std::string>& header_comment);
-//! Parses a models file.  Throws ConfigError naming the key.
-FlexibleModels parse_flexible_models(const std::string& yaml_text, const std::string& source = "<string>");
-//! Reads and parses a models file.  Throws ConfigError or std::runtime_error (unreadable).
-FlexibleModels load_flexible_models(const std::string& path);
+//! The data of a simulated trial as the learning sees it (z_true included:
+//! the "true error" baseline is a simulation-only choice).
+TrialSignals signals_of(const FlexibleTrial& t);
+//! The loop of the setup's machine, for PoiLearner.
+LearningLoop learning_loop(const FlexibleSetup& setup);
 
 }  // namespace poi_motion

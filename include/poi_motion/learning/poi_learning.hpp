@@ -24,7 +24,9 @@
 #include <vector>
 
 #include "poi_motion/estimation/complementary_filter.hpp"
-#include "poi_motion/experiment/flexible_trial.hpp"
+#include "poi_motion/control/pid.hpp"
+#include "poi_motion/control/reference_task.hpp"
+#include "poi_motion/identification/plant_models.hpp"
 #include "poi_motion/learning/norm_optimal_ilc.hpp"
 #include "poi_motion/learning/rbf_ilc.hpp"
 
@@ -90,7 +92,6 @@ struct TrialSignals {
   const std::vector<double>* acc_m_per_s2 = nullptr;
   const std::vector<double>* z_true_m = nullptr;  //!< may be null or empty (not in simulation)
 };
-TrialSignals signals_of(const FlexibleTrial& t);
 
 //! The outcome of one update (any method).
 struct LearningUpdate {
@@ -104,11 +105,18 @@ struct LearningUpdate {
   int iterations = 0;
 };
 
+//! The loop the feedforward acts through: its sample period and the feedback
+//! controller that closes it on the encoder (G = S P of the learning model).
+struct LearningLoop {
+  double h_s = 125e-6;  //!< sample period [s], > 0
+  PidGains pid;         //!< the loop's PID
+};
+
 class PoiLearner {
  public:
   //! Builds the model G and the filters.  Throws ConfigError (the models'
   //! sample period must equal the machine's).
-  PoiLearner(const FlexibleSetup& setup, const FlexibleModels& models, const LearningConfig& config);
+  PoiLearner(const LearningLoop& loop, const FlexibleModels& models, const LearningConfig& config);
 
   const LearningConfig& config() const { return cfg_; }
   //! G = S^ P^z (fused, true) or S^ P^y (encoder).
