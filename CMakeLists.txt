@@ -180,6 +180,11 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
   add_rostest(test/bad_param.test ARGS bin_dir:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}
               DEPENDENCIES table_sim_node vision_node controller_node)
 
+  # poi_replay on bags written from poi_run's series (no master): 0 m with the
+  # recorded settings, NaN and inf reported as such.
+  add_test(NAME test_replay_nonfinite
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_replay_nonfinite.py
+            ${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION} ${CMAKE_CURRENT_SOURCE_DIR}/test/config/one_die.yaml)
   add_test(NAME test_full_machine_targets
     COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_full_machine_targets.py
             $<TARGET_FILE:poi_run> ${CMAKE_CURRENT_SOURCE_DIR}/config)

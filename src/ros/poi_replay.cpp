@@ -66,6 +66,13 @@ namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
+//! max(a, b) in which a NaN is the worst value and stays (std::max drops a NaN
+//! in its second argument: std::max(0.0, NaN) is 0, and a NaN gap read "0 m").
+double worst_of(double a, double b) {
+  if (std::isnan(a) || std::isnan(b)) return kNaN;
+  return std::max(a, b);
+}
+
 [[noreturn]] void usage(const std::string& why) {
   std::fprintf(stderr,
                "poi_replay: %s\nusage: poi_replay --bag RUN.bag --scenario FILE [--machine synthetic|full] [--set KEY=VALUE]..."
@@ -143,7 +150,8 @@ struct ReplayResult {
   std::vector<double> z_hat_m;
   std::vector<double> die_mae_m, die_offset_error_m;
   double mae_m = kNaN;              //!< mean over the dies (truth)
-  double max_recorded_gap_m = kNaN; //!< max |z^ - recorded z^|
+  bool compared = false;            //!< the bag has recorded estimates to compare with
+  double max_recorded_gap_m = kNaN; //!< max |z^ - recorded z^|; NaN if either has a NaN
   std::size_t innovations = 0;
   double nis_mean = kNaN, nis_outside = kNaN, max_autocorr = kNaN, autocorr_bound = kNaN;
   std::uint64_t gated = 0, fused = 0;
@@ -191,10 +199,13 @@ ReplayResult replay(const Scenario& sc, const Recording& rec) {
     if (d.frames_fused + d.frames_gated != processed) {
       processed = d.frames_fused + d.frames_gated;
       const VisionOutcome& o = kf.last_vision_outcome();
-      if (o.innovation_var_m2 > 0.0) {
+      // A non-finite innovation or variance is kept: it makes the figures NaN
+      // (the worst) instead of vanishing from them.
+      if (o.innovation_var_m2 > 0.0 || !std::isfinite(o.innovation_var_m2)) {
         nu.push_back(o.innovation_m / std::sqrt(o.innovation_var_m2));
         nis_sum += o.nis;
-        if (o.nis < 0.000982 || o.nis > 5.024) ++outside;  // chi-square(1) 2.5 % and 97.5 %
+        // chi-square(1) 2.5 % and 97.5 % quantiles; a NaN NIS counts as outside.
+        if (!(o.nis >= 0.000982 && o.nis <= 5.024)) ++outside;
       }
     }
     out.z_hat_m[k] = kf.poi_position_m() + e.die_nominal_m;
@@ -217,9 +228,10 @@ ReplayResult replay(const Scenario& sc, const Recording& rec) {
     out.mae_m = s / static_cast<double>(out.die_mae_m.size());
   }
   if (rec.has_estimates) {
+    out.compared = true;
     out.max_recorded_gap_m = 0.0;
     for (std::size_t k = 0; k < n; ++k)
-      out.max_recorded_gap_m = std::max(out.max_recorded_gap_m, std::fabs(out.z_hat_m[k] - rec.z_hat_m[k]));
+      out.max_recorded_gap_m = worst_of(out.max_recorded_gap_m, std::fabs(out.z_hat_m[k] - rec.z_hat_m[k]));
   }
   out.innovations = nu.size();
   if (!nu.empty()) {
@@ -233,7 +245,8 @@ ReplayResult replay(const Scenario& sc, const Recording& rec) {
     for (std::size_t lag = 1; lag <= 5 && lag < nu.size(); ++lag) {
       double c = 0.0;
       for (std::size_t i = lag; i < nu.size(); ++i) c += (nu[i] - mean) * (nu[i - lag] - mean);
-      out.max_autocorr = std::max(out.max_autocorr, var > 0.0 ? std::fabs(c / var) : 0.0);
+      // var = 0 (all innovations equal): no correlation to speak of; NaN stays NaN.
+      out.max_autocorr = worst_of(out.max_autocorr, var == 0.0 ? 0.0 : std::fabs(c / var));
     }
     out.autocorr_bound = 1.96 / std::sqrt(static_cast<double>(nu.size()));
   }
@@ -399,14 +412,16 @@ int main(int argc, char** argv) {
         const double off_rms = r.die_offset_error_m.empty()
                                    ? kNaN
                                    : std::sqrt(off2 / static_cast<double>(r.die_offset_error_m.size()));
+        // "-": nothing recorded to compare with; a NaN or inf gap is printed as such.
         char gap[64] = "-";
-        if (std::isfinite(r.max_recorded_gap_m)) std::snprintf(gap, sizeof gap, "%.3g m", r.max_recorded_gap_m);
+        if (r.compared) std::snprintf(gap, sizeof gap, "%.3g m", r.max_recorded_gap_m);
         std::printf("  %-58s | %9.4f %9.4f | %6.3f %6.1f%% %8.3f %7.3f | %s\n", label.c_str(), r.mae_m * 1e6,
                     off_rms * 1e6, r.nis_mean, r.nis_outside * 100.0, r.max_autocorr, r.autocorr_bound, gap);
         if (csv) {
           csv << '"' << label << "\"," << r.mae_m << ',' << off_rms << ',' << r.nis_mean << ',' << r.nis_outside << ','
-              << r.max_autocorr << ',' << r.autocorr_bound << ',' << r.fused << ',' << r.gated << ','
-              << r.max_recorded_gap_m << '\n';
+              << r.max_autocorr << ',' << r.autocorr_bound << ',' << r.fused << ',' << r.gated << ',';
+          if (r.compared) csv << r.max_recorded_gap_m;  // empty: no recorded estimates
+          csv << '\n';
         }
         const double score = objective == "truth" ? r.mae_m : std::fabs(r.nis_mean - 1.0) + r.max_autocorr;
         if (std::isfinite(score) && score < best) {
