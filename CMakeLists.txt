@@ -166,9 +166,10 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
   # The ROS pipeline (starts its own master through rostest).
   find_package(rostest REQUIRED)
   add_rostest(test/pipeline.test ARGS poi_run:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}/poi_run
+              bag_dir:=${CMAKE_CURRENT_BINARY_DIR}/test_bags
               DEPENDENCIES poi_run poi_replay table_sim_node vision_node controller_node bag_recorder_node poi_motion_ros)
   add_rostest(test/pipeline.test ARGS poi_run:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}/poi_run
-              nodelets:=false
+              bag_dir:=${CMAKE_CURRENT_BINARY_DIR}/test_bags nodelets:=false
               DEPENDENCIES poi_run poi_replay table_sim_node vision_node controller_node bag_recorder_node poi_motion_ros)
   add_rostest(test/wall_clock.test ARGS poi_run:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}/poi_run
               DEPENDENCIES table_sim_node controller_node poi_motion_ros)

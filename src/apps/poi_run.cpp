@@ -52,10 +52,12 @@ std::string fmt(double x, int prec = 3) {
   return b;
 }
 
+//! 17 significant digits: the double itself (a ROS run's per-die figures are
+//! compared with these for equality, test/pipeline_checker.py).
 std::string json_num(double x) {
   if (!std::isfinite(x)) return "null";
   char b[64];
-  std::snprintf(b, sizeof(b), "%.9g", x);
+  std::snprintf(b, sizeof(b), "%.17g", x);
   return b;
 }
 

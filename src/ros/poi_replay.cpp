@@ -378,7 +378,7 @@ int main(int argc, char** argv) {
     std::ofstream csv;
     if (o.count("csv")) {
       csv.open(o["csv"]);
-      csv.precision(12);
+      csv.precision(17);  // the doubles themselves: the pipeline rostest compares them for equality
       csv << "setting,mae_m,offset_error_rms_m,nis_mean,nis_outside,max_autocorr,autocorr_bound,fused,gated,"
              "max_recorded_gap_m\n";
     }
