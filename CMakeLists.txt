@@ -179,7 +179,8 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
               DEPENDENCIES poi_learn poi_replay wirebonder_sim_node trial_controller_node rbf_ilc_node bag_recorder_node
               poi_motion_ros)
   add_rostest(test/bad_param.test ARGS bin_dir:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}
-              DEPENDENCIES table_sim_node vision_node controller_node)
+              DEPENDENCIES table_sim_node vision_node controller_node bag_recorder_node wirebonder_sim_node
+              trial_controller_node rbf_ilc_node poi_motion_ros)
 
   # poi_replay on bags written from poi_run's series (no master): 0 m with the
   # recorded settings, NaN and inf reported as such.

@@ -29,9 +29,18 @@ class WrapperNodelet : public nodelet::Nodelet {
       pnh.setCallbackQueue(ros::getGlobalCallbackQueue());
       wrapper_ = std::make_unique<Wrapper>(nh, pnh);
     } catch (const std::exception& e) {
-      // A bad parameter stops the run with the message, as the node does.
+      // A bad parameter fails the load with the message, as the node exits.
+      // Rethrown, nodelet's Loader::load catches it and answers the load
+      // service with failure: the `nodelet load` client exits non-zero (a
+      // required one ends the launch) and the manager goes on with its other
+      // nodelets.  (ros::requestShutdown() here used to stop the whole manager,
+      // exit status 0, while the load client, told "loaded", waited forever.)
       NODELET_FATAL("%s", e.what());
-      ros::requestShutdown();
+      // Standalone (the process is this nodelet alone): nodelet 1.10 exits 255
+      // on the failed load; older versions ignore load's result and spin, so
+      // ask for the shutdown too.
+      if (getName() == ros::this_node::getName()) ros::requestShutdown();
+      throw;
     }
   }
 
