@@ -4,7 +4,10 @@
 // Subscribes  encoder (poi_motion/EncoderSample), one per tick k;
 //             vision/measurement (poi_motion/VisionMeasurement).
 // Publishes   vision/ack (std_msgs/UInt64): the number of VisionMeasurement messages
-//             received so far, at once on every one (after it is stored);
+//             received so far, at once on every one (after it is stored); advertised
+//             only once vision/measurement has a publisher connected to this node,
+//             so the simulator, which starts when it sees the ack publisher, does
+//             not release a measurement the controller cannot receive yet;
 //             command (poi_motion/ForceCommand; the simulator applies it) and state_estimate
 //             (poi_motion/StateEstimate), one each per encoder sample;
 //             /diagnostics (diagnostic_msgs/DiagnosticArray) every
@@ -87,6 +90,8 @@ class ControllerRos {
   void publish_outputs(const poi_motion::EncoderSample& e, double u_n);
   void record_period(Clock::time_point arrival);
   void publish_diagnostics(std::uint64_t k);
+  //! Advertises vision/ack once measurement_sub_ has a publisher (then stops).
+  void on_ack_poll(const ros::WallTimerEvent&);
 
   ros::NodeHandle nh_;                 //!< topics
   ros::NodeHandle pnh_;                //!< parameters
@@ -121,6 +126,8 @@ class ControllerRos {
   bool have_last_arrival_ = false;        //!< a period can be measured
   std::uint64_t deadline_misses_ = 0;     //!< callbacks that took longer than h_encoder
   double max_callback_s_ = 0.0;           //!< longest callback [s] since start
+
+  ros::WallTimer ack_poll_timer_;         //!< until vision/ack is advertised (last: stopped first)
 };
 
 }  // namespace poi_motion_ros

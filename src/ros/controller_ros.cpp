@@ -20,6 +20,7 @@ namespace poi_motion_ros {
 namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kAckPollS = 0.01;  // vision/measurement connection check until vision/ack is advertised
 
 bool read_bool(const ros::NodeHandle& pnh, const std::string& name, bool fallback) {
   if (!pnh.hasParam(name)) return fallback;
@@ -75,7 +76,6 @@ ControllerRos::ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_
     periods_scratch_s_.reserve(kPeriodRing);
   }
 
-  ack_pub_ = nh_.advertise<std_msgs::UInt64>("vision/ack", 100);
   force_pub_ = nh_.advertise<poi_motion::ForceCommand>("command", 100);
   state_pub_ = nh_.advertise<poi_motion::StateEstimate>("state_estimate", 100);
   if (diagnostics_ticks_ > 0) diagnostics_pub_ = nh_.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
@@ -83,6 +83,12 @@ ControllerRos::ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_
   const ros::TransportHints hints = ros::TransportHints().tcpNoDelay();
   measurement_sub_ = nh_.subscribe("vision/measurement", 1000, &ControllerRos::on_measurement, this, hints);
   encoder_sub_ = nh_.subscribe("encoder", 1000, &ControllerRos::on_encoder, this, hints);
+  // vision/ack waits for a connected vision/measurement publisher: the
+  // simulator takes the ack publisher for "the controller is up", and the
+  // first measurement must not leave the vision node before this node is
+  // connected to it (it would be lost, and the run would no longer be the
+  // single-process one; seen in 1 of 5 node-mode runs).
+  ack_poll_timer_ = nh_.createWallTimer(ros::WallDuration(kAckPollS), &ControllerRos::on_ack_poll, this);
   ROS_INFO("controller: %s, h_encoder %.6g ms, fusion %s, bias %s, %s clock", sc.name.c_str(), h_encoder_s_ * 1e3,
            poi_motion::to_string(sc.estimator.fusion), poi_motion::to_string(sc.estimator.bias),
            wall_clock_ ? "wall" : "simulated");
@@ -102,7 +108,16 @@ void ControllerRos::on_measurement(const poi_motion::VisionMeasurementConstPtr& 
   std::lock_guard<std::mutex> lock(mutex_);
   auto ack = boost::make_shared<std_msgs::UInt64>();
   ack->data = handle_measurement(*msg);
-  ack_pub_.publish(ack);
+  // Not advertised yet: the next command carries the count (measurements_received).
+  if (ack_pub_) ack_pub_.publish(ack);
+}
+
+void ControllerRos::on_ack_poll(const ros::WallTimerEvent&) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (ack_pub_ || measurement_sub_.getNumPublishers() == 0) return;
+  ack_pub_ = nh_.advertise<std_msgs::UInt64>("vision/ack", 100);
+  ack_poll_timer_.stop();
+  ROS_INFO("controller: connected to a vision/measurement publisher; vision/ack advertised");
 }
 
 void ControllerRos::on_encoder(const poi_motion::EncoderSampleConstPtr& msg) {
