@@ -1,5 +1,6 @@
 # 60 dies (full machine, h_vision 1 ms) whose offsets go 20, 15, ..., 0 and back in 5 um steps:
-# a run long enough to kill and restart the vision node in (test/vision_restart.test).
+# a run long enough to kill and restart the vision node in (test/vision_restart.test,
+# test/vision_respawn.test).
 name: "60 dies, h_vision = 1 ms (vision restart test)"
 seed: 1
 simulation: {machine: full}
