@@ -15,7 +15,7 @@ set(POI_ROS_COMPONENTS roscpp std_msgs sensor_msgs diagnostic_msgs rosgraph_msgs
 find_package(catkin REQUIRED COMPONENTS message_generation ${POI_ROS_COMPONENTS})
 add_message_files(FILES
   EncoderSample.msg FrameInfo.msg VisionMeasurement.msg ForceCommand.msg StateEstimate.msg TrialSummary.msg
-  TrialSample.msg TrialData.msg FeedforwardParams.msg LearningSummary.msg)
+  TrialSample.msg TrialData.msg FeedforwardParams.msg LearningSummary.msg AppliedForce.msg)
 generate_messages(DEPENDENCIES std_msgs sensor_msgs)
 catkin_package(
   INCLUDE_DIRS include
@@ -173,6 +173,8 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
               DEPENDENCIES poi_run poi_replay table_sim_node vision_node controller_node bag_recorder_node poi_motion_ros)
   add_rostest(test/wall_clock.test ARGS poi_run:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}/poi_run
               DEPENDENCIES table_sim_node controller_node poi_motion_ros)
+  add_rostest(test/wall_clock_missed.test ARGS bag_dir:=${CMAKE_CURRENT_BINARY_DIR}/test_bags
+              DEPENDENCIES table_sim_node controller_node bag_recorder_node poi_motion_ros)
   add_rostest(test/vision_restart.test ARGS bin_dir:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}
               DEPENDENCIES poi_run table_sim_node vision_node controller_node poi_motion_ros)
   add_rostest(test/vision_respawn.test ARGS bin_dir:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}

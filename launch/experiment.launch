@@ -37,7 +37,8 @@
 
     <!-- What a replay needs: sensors, commands, estimates, ground truth, tf. -->
     <arg name="record_always" value="encoder command state_estimate truth vision/measurement vision/ack trial_summary tf"/>
-    <arg name="record_topics" value="$(eval record_always + ' diagnostics' + (' clock' if sim_time else '') + (' camera/frame_info camera/image' if machine == 'full' else ''))"/>
+    <!-- Wall clock: also the force applied per tick and the command it came from. -->
+    <arg name="record_topics" value="$(eval record_always + ' diagnostics' + (' clock' if sim_time else ' applied_force') + (' camera/frame_info camera/image' if machine == 'full' else ''))"/>
 
     <group if="$(arg nodelets)">
       <node pkg="nodelet" type="nodelet" name="poi_manager" args="manager" output="screen" required="true">

@@ -49,6 +49,21 @@ def import_messages():
     return TrialSummary
 
 
+def node_pid(name, caller):
+    """The pid of the process now registered as node `name` (None: none is)."""
+    import xmlrpc.client
+    import rosgraph
+    import rosnode
+    try:
+        api = rosnode.get_api_uri(rosgraph.Master(caller), name, skip_cache=True)
+        if not api:
+            return None
+        code, _, pid = xmlrpc.client.ServerProxy(api).getPid(caller)
+        return pid if code == 1 else None
+    except (OSError, xmlrpc.client.Error, rosnode.ROSNodeIOException):
+        return None
+
+
 def run(args):
     return subprocess.run(args, check=True, capture_output=True, text=True, timeout=SUBPROCESS_TIMEOUT_S).stdout
 

@@ -19,30 +19,19 @@ import sys
 import threading
 import time
 import unittest
-import xmlrpc.client
 
-import rosgraph
-import rosnode
 import rospy
 import rostest
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from pipeline_checker import import_messages  # noqa: E402
+from pipeline_checker import import_messages, node_pid  # noqa: E402
 
 POI_RUN_TIMEOUT_S = 120  # 60 dies of the full machine: about 3 s here
 
 
 def vision_pid():
-    """The pid of the node now registered as /vision (None: none is)."""
-    try:
-        api = rosnode.get_api_uri(rosgraph.Master("/vision_respawn_checker"), "/vision", skip_cache=True)
-        if not api:
-            return None
-        code, _, pid = xmlrpc.client.ServerProxy(api).getPid("/vision_respawn_checker")
-        return pid if code == 1 else None
-    except (OSError, xmlrpc.client.Error, rosnode.ROSNodeIOException):
-        return None
+    return node_pid("/vision", "/vision_respawn_checker")
 
 
 class VisionRespawn(unittest.TestCase):

@@ -12,6 +12,11 @@
 //               vision/measurement   poi_motion/VisionMeasurement synthetic machine (the vision node's topic)
 //               trial_summary        poi_motion/TrialSummary at the end of each die (latched)
 //               truth                poi_motion/StateEstimate true state per tick (only when subscribed)
+//               applied_force        poi_motion/AppliedForce the force applied per tick and the command
+//                                                            it came from (only when subscribed)
+//               /diagnostics         diagnostic_msgs/DiagnosticArray "poi_motion table_sim" at the end
+//                                    of every die and of the run: ticks, commands missed / stale /
+//                                    non-finite, measurements published / late (WARN when any is > 0)
 //               /tf                  world->table every ~tf_every_n_ticks (1); world->camera, table->die_i every frame
 //   subscribes  command              poi_motion/ForceCommand the controller's answer to encoder k
 //               vision/ack           std_msgs/UInt64         the controller's count of measurements received
@@ -183,7 +188,8 @@ class TableSimRos {
   void try_advance();
   void publish_encoder(const ros::Time& clock);
   //! Step 4: applies the force of the tick in flight; true when the run is over.
-  bool end_tick(double force_n, double z_hat_m);
+  bool end_tick(double force_n, double z_hat_m, bool have_command, std::uint64_t command_tick);
+  void publish_diagnostics();
   void handle_command(const poi_motion::ForceCommand& cmd);
   void handle_ack(std::uint64_t count);
   void handle_ack_timeout();  //!< writes the missing measurements off as late and goes on
@@ -236,6 +242,7 @@ class TableSimRos {
 
   // ROS handles, declared last so they go first (no callback outlives the state).
   ros::Publisher clock_pub_, encoder_pub_, frame_info_pub_, measurement_pub_, summary_pub_, truth_pub_;
+  ros::Publisher applied_pub_, diagnostics_pub_;
   std::unique_ptr<image_transport::ImageTransport> it_;
   image_transport::Publisher image_pub_;
   std::unique_ptr<tf2_ros::TransformBroadcaster> tf_broadcaster_;

@@ -9,9 +9,11 @@
 
 #include <boost/make_shared.hpp>
 #include <cv_bridge/cv_bridge.h>
+#include <diagnostic_msgs/DiagnosticArray.h>
 #include <rosgraph_msgs/Clock.h>
 #include <sensor_msgs/image_encodings.h>
 
+#include "poi_motion/AppliedForce.h"
 #include "poi_motion/EncoderSample.h"
 #include "poi_motion/FrameInfo.h"
 #include "poi_motion/StateEstimate.h"
@@ -143,6 +145,8 @@ TableSimRos::TableSimRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh
   // Latched: a reporter that connects late still gets the final (last = true) summary.
   summary_pub_ = nh_.advertise<poi_motion::TrialSummary>("trial_summary", kQueue, /*latch=*/true);
   truth_pub_ = nh_.advertise<poi_motion::StateEstimate>("truth", kQueue);
+  applied_pub_ = nh_.advertise<poi_motion::AppliedForce>("applied_force", kQueue);
+  diagnostics_pub_ = nh_.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
   tf_broadcaster_ = std::make_unique<tf2_ros::TransformBroadcaster>();
   command_sub_ = nh_.subscribe("command", kQueue, &TableSimRos::on_command, this, hints);
   ack_sub_ = nh_.subscribe("vision/ack", kQueue, &TableSimRos::on_ack, this, hints);
@@ -487,7 +491,7 @@ void TableSimRos::handle_command(const poi_motion::ForceCommand& cmd) {
     return;
   }
   predicted_poi_table_m_ = cmd.predicted_poi_table_m;
-  if (end_tick(cmd.force_n, cmd.z_hat_m)) {
+  if (end_tick(cmd.force_n, cmd.z_hat_m, true, cmd.tick)) {
     finish();
     return;
   }
@@ -506,7 +510,7 @@ void TableSimRos::wall_tick(double lateness_s) {
     predicted_poi_table_m_ = last_command_.predicted_poi_table_m;
   }
   if (!have_command_ || static_cast<std::int64_t>(last_command_.tick) != k_) ++stats_.missed_commands;
-  if (end_tick(force_n, z_hat_m)) {
+  if (end_tick(force_n, z_hat_m, have_command_, have_command_ ? last_command_.tick : 0)) {
     wall_tick_timer_.stop();
     finish();
     return;
@@ -516,7 +520,7 @@ void TableSimRos::wall_tick(double lateness_s) {
   publish_encoder(ros::Time((ros::WallTime::now() - start_wall_).toSec()));
 }
 
-bool TableSimRos::end_tick(double force_n, double z_hat_m) {
+bool TableSimRos::end_tick(double force_n, double z_hat_m, bool have_command, std::uint64_t command_tick) {
   poi_motion::SimulatedMachine& m = *machine_;
   const std::size_t kk = static_cast<std::size_t>(k_ % ticks_per_die_);
   z_hat_[kk] = z_hat_m;
@@ -530,6 +534,17 @@ bool TableSimRos::end_tick(double force_n, double z_hat_m) {
   }
   m.apply_force(force_n);
   ++stats_.ticks_done;
+  if (applied_pub_.getNumSubscribers() > 0) {
+    auto a = boost::make_shared<poi_motion::AppliedForce>();
+    a->header.stamp = tick_stamp(k_);
+    a->header.frame_id = kWorldFrame;
+    a->tick = static_cast<std::uint64_t>(k_);
+    a->force_n = force_n;
+    a->have_command = have_command;
+    a->command_tick = command_tick;
+    a->missed_commands = stats_.missed_commands;
+    applied_pub_.publish(a);
+  }
   const bool last_tick = k_ + 1 >= total_ticks_;
   if (static_cast<int>(kk) == ticks_per_die_ - 1) {
     // Exactly run_closed_loop: the end state after the last force, at (k + 1) h.
@@ -553,8 +568,46 @@ bool TableSimRos::end_tick(double force_n, double z_hat_m) {
     s->frames = d.frames_captured;
     s->last = last_tick;
     summary_pub_.publish(s);
+    publish_diagnostics();
   }
   return last_tick;
+}
+
+void TableSimRos::publish_diagnostics() {
+  const auto kv = [](const char* key, std::uint64_t v) {
+    diagnostic_msgs::KeyValue k;
+    k.key = key;
+    k.value = std::to_string(v);
+    return k;
+  };
+  diagnostic_msgs::DiagnosticStatus st;
+  st.name = "poi_motion table_sim";
+  st.hardware_id = "poi_motion";
+  st.values.push_back(kv("ticks done", static_cast<std::uint64_t>(stats_.ticks_done)));
+  st.values.push_back(kv("ticks total", static_cast<std::uint64_t>(total_ticks_)));
+  st.values.push_back(kv("missed commands", stats_.missed_commands));
+  st.values.push_back(kv("stale commands", stats_.stale_commands));
+  st.values.push_back(kv("non-finite commands", stats_.bad_commands));
+  st.values.push_back(kv("measurements published", stats_.measurements_published));
+  st.values.push_back(kv("late measurements", stats_.late_measurements));
+  st.values.push_back(kv("frames without vision", stats_.frames_without_vision));
+  diagnostic_msgs::KeyValue mode;
+  mode.key = "mode";
+  mode.value = opt_.lockstep ? "lock-step" : "wall clock";
+  st.values.push_back(mode);
+  std::ostringstream msg;
+  const auto add = [&msg](std::uint64_t n, const char* what) {
+    if (n > 0) msg << (msg.tellp() > 0 ? "; " : "") << n << " " << what;
+  };
+  add(stats_.missed_commands, "commands missed (the previous force held)");
+  add(stats_.bad_commands, "non-finite commands (0 N applied)");
+  add(stats_.late_measurements, "measurements late (written off)");
+  st.level = msg.tellp() > 0 ? diagnostic_msgs::DiagnosticStatus::WARN : diagnostic_msgs::DiagnosticStatus::OK;
+  st.message = msg.tellp() > 0 ? msg.str() : "every command on time";
+  diagnostic_msgs::DiagnosticArray arr;
+  arr.header.stamp = tick_stamp(k_ + 1);
+  arr.status.push_back(st);
+  diagnostics_pub_.publish(arr);
 }
 
 void TableSimRos::finish() {
