@@ -180,12 +180,16 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
   add_rostest(test/vision_respawn.test ARGS bin_dir:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}
               DEPENDENCIES poi_run table_sim_node vision_node controller_node poi_motion_ros)
   add_rostest(test/learning.test ARGS bin_dir:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}
+              bag_dir:=${CMAKE_CURRENT_BINARY_DIR}/test_bags
               DEPENDENCIES poi_learn poi_replay wirebonder_sim_node trial_controller_node rbf_ilc_node bag_recorder_node
               poi_motion_ros)
   add_rostest(test/bad_param.test ARGS bin_dir:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}
               DEPENDENCIES table_sim_node vision_node controller_node bag_recorder_node wirebonder_sim_node
               trial_controller_node rbf_ilc_node poi_motion_ros)
 
+  # Every rostest has a time-limit and every subprocess of a checker a timeout.
+  add_test(NAME test_rostest_hygiene
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_rostest_hygiene.py ${CMAKE_CURRENT_SOURCE_DIR}/test)
   # poi_replay on bags written from poi_run's series (no master): 0 m with the
   # recorded settings, NaN and inf reported as such.
   add_test(NAME test_replay_nonfinite

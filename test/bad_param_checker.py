@@ -38,6 +38,17 @@ COMPONENTS = {
 }
 
 
+def stop(p):
+    """Ends a process this checker started: SIGINT (a ROS node's clean
+    shutdown), SIGKILL if it is not gone within RUN_TIMEOUT_S; its output."""
+    p.send_signal(signal.SIGINT)
+    try:
+        return p.communicate(timeout=RUN_TIMEOUT_S)[0] or ""
+    except subprocess.TimeoutExpired:
+        p.kill()
+        return p.communicate(timeout=RUN_TIMEOUT_S)[0] or ""
+
+
 def rng(lo, hi):
     """poi_motion::require_in_range's wording (format_value is %.17g)."""
     return "must lie in [%.17g, %.17g]" % (lo, hi)
@@ -165,8 +176,7 @@ class BadParameter(unittest.TestCase):
                 self.assertIsNone(p.poll(), component + " exited with good parameters")
                 self.assertTrue(self.is_registered(ns), component + " did not come up")
             finally:
-                p.send_signal(signal.SIGINT)
-                out = p.communicate(timeout=RUN_TIMEOUT_S)[0]
+                out = stop(p)
                 rospy.delete_param(ns)
             self.assertNotIn("FATAL", out)
 
@@ -258,16 +268,10 @@ class BadParameter(unittest.TestCase):
                     self.fail("the good load exited %d: %s" % (good.returncode, good.stdout.read()))
                 self.assertTrue(self.subscribes(manager, topic), "the good vision nodelet did not load")
             finally:
-                good.send_signal(signal.SIGINT)  # the client unloads it
-                good.communicate(timeout=RUN_TIMEOUT_S)
+                stop(good)  # SIGINT: the client unloads it
                 rospy.delete_param(ns)
         finally:
-            mgr.send_signal(signal.SIGINT)
-            try:
-                mgr.wait(timeout=RUN_TIMEOUT_S)
-            except subprocess.TimeoutExpired:
-                mgr.kill()
-                mgr.wait(timeout=RUN_TIMEOUT_S)
+            stop(mgr)
             log.close()
 
     @staticmethod

@@ -25,6 +25,9 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from pipeline_checker import import_messages  # noqa: E402,F401
 
 TRIALS = 5
+# poi_learn, the offline RBF-ILC node and poi_replay on five trials: about 1 s
+# here (measured); a loaded shared machine may take 100x as long, not more.
+SUBPROCESS_TIMEOUT_S = 120
 MONOTONE_TOLERANCE = 0.01
 
 
@@ -58,7 +61,8 @@ class Learning(unittest.TestCase):
             subprocess.run([os.path.join(bin_dir, "poi_learn"), "--setup", src + "/config/flexible_machine.yaml",
                             "--models", src + "/config/flexible_models.yaml", "--learning",
                             src + "/config/flexible_learning.yaml", "--trials", str(TRIALS), "--signals", "fused",
-                            "--sections", "1", "--out", tmp, "--quiet"], check=True, capture_output=True)
+                            "--sections", "1", "--out", tmp, "--quiet"], check=True, capture_output=True,
+                           timeout=SUBPROCESS_TIMEOUT_S)
             ref = [r for r in read_csv(os.path.join(tmp, "learning_trials.csv")) if r["variant"] == "rbf_fused"]
         self.assertEqual(len(ref), TRIALS)
         for m, r in zip(rows, ref):
@@ -93,7 +97,8 @@ class Learning(unittest.TestCase):
                                 "_setup_file:=" + src + "/config/flexible_machine.yaml",
                                 "_models_file:=" + src + "/config/flexible_models.yaml",
                                 "_learning_file:=" + src + "/config/flexible_learning.yaml",
-                                "_bag:=" + bag, "_report:=" + tmp], capture_output=True, text=True, timeout=120)
+                                "_bag:=" + bag, "_report:=" + tmp], capture_output=True, text=True,
+                               timeout=SUBPROCESS_TIMEOUT_S)
             self.assertEqual(p.returncode, 0, p.stdout + p.stderr)
             offline = read_csv(os.path.join(tmp, "learning_trials.csv"))
         self.assertEqual(len(offline), TRIALS)  # the simulator waited for the recorder: every trial is in the bag
@@ -110,7 +115,8 @@ class Learning(unittest.TestCase):
             subprocess.run([os.path.join(bin_dir, "poi_replay"), "--bag", bag, "--setup",
                             src + "/config/flexible_machine.yaml", "--models", src + "/config/flexible_models.yaml",
                             "--learning", src + "/config/flexible_learning.yaml", "--error", "fused",
-                            "--write-theta", theta_file], check=True, capture_output=True, text=True)
+                            "--write-theta", theta_file], check=True, capture_output=True, text=True,
+                           timeout=SUBPROCESS_TIMEOUT_S)
             with open(theta_file) as f:
                 y = yaml.safe_load(f)
         self.assertEqual(y["trial"], TRIALS)

@@ -39,7 +39,11 @@ class VisionRestart(unittest.TestCase):
     def tearDown(self):
         if self.restarted is not None and self.restarted.poll() is None:
             self.restarted.terminate()  # the node this test started
-            self.restarted.wait(10)
+            try:
+                self.restarted.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.restarted.kill()
+                self.restarted.wait(timeout=10)
 
     def on_summary(self, m):
         with self.lock:
