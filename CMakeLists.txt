@@ -15,7 +15,7 @@ set(POI_ROS_COMPONENTS roscpp std_msgs sensor_msgs diagnostic_msgs rosgraph_msgs
 find_package(catkin REQUIRED COMPONENTS message_generation ${POI_ROS_COMPONENTS})
 add_message_files(FILES
   EncoderSample.msg FrameInfo.msg VisionMeasurement.msg ForceCommand.msg StateEstimate.msg TrialSummary.msg
-  TrialSample.msg TrialData.msg FeedforwardParams.msg LearningSummary.msg)
+  TrialSample.msg TrialData.msg FeedforwardParams.msg LearningSummary.msg AppliedForce.msg)
 generate_messages(DEPENDENCIES std_msgs sensor_msgs)
 catkin_package(
   INCLUDE_DIRS include
@@ -191,20 +191,35 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
   # The ROS pipeline (starts its own master through rostest).
   find_package(rostest REQUIRED)
   add_rostest(test/pipeline.test ARGS poi_run:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}/poi_run
+              bag_dir:=${CMAKE_CURRENT_BINARY_DIR}/test_bags
               DEPENDENCIES poi_run poi_replay table_sim_node vision_node controller_node bag_recorder_node poi_motion_ros)
   add_rostest(test/pipeline.test ARGS poi_run:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}/poi_run
-              nodelets:=false
+              bag_dir:=${CMAKE_CURRENT_BINARY_DIR}/test_bags nodelets:=false
               DEPENDENCIES poi_run poi_replay table_sim_node vision_node controller_node bag_recorder_node poi_motion_ros)
   add_rostest(test/wall_clock.test ARGS poi_run:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}/poi_run
               DEPENDENCIES table_sim_node controller_node poi_motion_ros)
+  add_rostest(test/wall_clock_missed.test ARGS bag_dir:=${CMAKE_CURRENT_BINARY_DIR}/test_bags
+              DEPENDENCIES table_sim_node controller_node bag_recorder_node poi_motion_ros)
   add_rostest(test/vision_restart.test ARGS bin_dir:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}
               DEPENDENCIES poi_run table_sim_node vision_node controller_node poi_motion_ros)
+  add_rostest(test/vision_respawn.test ARGS bin_dir:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}
+              DEPENDENCIES poi_run table_sim_node vision_node controller_node poi_motion_ros)
   add_rostest(test/learning.test ARGS bin_dir:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}
+              bag_dir:=${CMAKE_CURRENT_BINARY_DIR}/test_bags
               DEPENDENCIES poi_learn poi_replay wirebonder_sim_node trial_controller_node rbf_ilc_node bag_recorder_node
               poi_motion_ros)
   add_rostest(test/bad_param.test ARGS bin_dir:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}
-              DEPENDENCIES table_sim_node vision_node controller_node)
+              DEPENDENCIES table_sim_node vision_node controller_node bag_recorder_node wirebonder_sim_node
+              trial_controller_node rbf_ilc_node poi_motion_ros)
 
+  # Every rostest has a time-limit and every subprocess of a checker a timeout.
+  add_test(NAME test_rostest_hygiene
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_rostest_hygiene.py ${CMAKE_CURRENT_SOURCE_DIR}/test)
+  # poi_replay on bags written from poi_run's series (no master): 0 m with the
+  # recorded settings, NaN and inf reported as such.
+  add_test(NAME test_replay_nonfinite
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_replay_nonfinite.py
+            ${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION} ${CMAKE_CURRENT_SOURCE_DIR}/test/config/one_die.yaml)
   add_test(NAME test_full_machine_targets
     COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_full_machine_targets.py
             $<TARGET_FILE:poi_run> ${CMAKE_CURRENT_SOURCE_DIR}/config)
