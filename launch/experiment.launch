@@ -19,6 +19,7 @@
   <arg name="shutdown_when_done" default="true"/>
   <arg name="max_real_time_factor" default="0"/>  <!-- lock-step paced to at most this x real time; 0: unpaced -->
   <arg name="vision_respawn" default="false"/>    <!-- nodes only: restart a vision node that died -->
+  <arg name="ack_timeout_s" default="5"/>          <!-- lock-step: wall time a live vision pipeline may take per frame -->
   <arg name="wait_for_summary" default="$(eval report != '')"/>  <!-- hold tick 0 until a summary listener is up -->
   <arg name="bag" default="$(eval (report + '/run.bag') if report != '' else '/tmp/poi_motion.bag')"/>  <!-- default: the report folder's run.bag -->
 
@@ -55,6 +56,7 @@
         <param name="wait_for_summary_subscriber" value="$(arg wait_for_summary)"/>
         <param name="wait_for_recorder" value="$(arg record)"/>
         <param name="max_real_time_factor" value="$(arg max_real_time_factor)"/>
+        <param name="ack_timeout_s" value="$(arg ack_timeout_s)"/>
       </node>
       <node if="$(arg record)" pkg="nodelet" type="nodelet" name="recorder"
             args="load poi_motion/BagRecorderNodelet poi_manager --no-bond" output="screen" required="true">
@@ -90,6 +92,7 @@
         <param name="wait_for_summary_subscriber" value="$(arg wait_for_summary)"/>
         <param name="wait_for_recorder" value="$(arg record)"/>
         <param name="max_real_time_factor" value="$(arg max_real_time_factor)"/>
+        <param name="ack_timeout_s" value="$(arg ack_timeout_s)"/>
       </node>
       <node if="$(arg record)" pkg="poi_motion" type="bag_recorder_node" name="recorder" output="screen" required="true">
         <param name="bag" value="$(arg bag)"/>

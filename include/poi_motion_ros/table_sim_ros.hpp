@@ -84,7 +84,7 @@ namespace poi_motion_ros {
 //! The simulator's own parameters (besides ~scenario_file, ~machine, ~seed).
 struct TableSimOptions {
   bool lockstep = true;                //!< ~lockstep: simulated time, one tick per command
-  double ack_timeout_s = 0.5;          //!< ~ack_timeout_s: wall time to wait for a measurement [s]
+  double ack_timeout_s = 5.0;          //!< ~ack_timeout_s: wall time to wait for a measurement [s]
   double start_timeout_s = 10.0;       //!< ~start_timeout_s: wall time to wait for the peers [s]
   bool publish_accelerometer = false;  //!< ~publish_accelerometer: draw the accelerometer, else send NaN
                                        //!< (poi_run draws it only when it records a series)
