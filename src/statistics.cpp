@@ -120,16 +120,21 @@ double stddev(const std::vector<double>& v) {
   return std::sqrt(s / static_cast<double>(v.size() - 1));
 }
 
-double percentile(std::vector<double> v, double pct) {
+double percentile(std::vector<double> v, double pct) { return percentile_in_place(v, pct); }
+
+double percentile_in_place(std::vector<double>& v, double pct) {
   if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
-  std::sort(v.begin(), v.end());
-  const double pos = pct / 100.0 * static_cast<double>(v.size() - 1);
+  const double pos = std::clamp(pct, 0.0, 100.0) / 100.0 * static_cast<double>(v.size() - 1);
   const auto i = static_cast<std::size_t>(std::floor(pos));
-  if (i + 1 >= v.size()) return v.back();
+  const auto it = v.begin() + static_cast<std::ptrdiff_t>(i);
+  std::nth_element(v.begin(), it, v.end());
+  const double lo = *it;
+  if (i + 1 >= v.size()) return lo;
   const double f = pos - static_cast<double>(i);
-  if (f == 0.0) return v[i];
-  if (std::isinf(v[i + 1])) return v[i + 1];  // never-settled runs sort last as +inf
-  return v[i] + f * (v[i + 1] - v[i]);
+  if (f == 0.0) return lo;
+  const double hi = *std::min_element(it + 1, v.end());  // the next order statistic
+  if (std::isinf(hi)) return hi;  // never-settled runs sort last as +inf
+  return lo + f * (hi - lo);
 }
 
 double Rng::normal() {

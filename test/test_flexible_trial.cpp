@@ -603,9 +603,9 @@ TEST(FlexibleLoop, MarginsOnTheTrueAndTheFittedPlant) {
     EXPECT_GT(m.crossover_hz, 30.0);
     EXPECT_LT(m.crossover_hz, 0.5 * cfg.table.resonance_hz());
   }
-  // The Pid's discrete law is pid_tf: step responses agree.
+  // The Pid's discrete law is pid_controller: responses agree.
   Pid pid(cfg.pid, cfg.h_s);
-  const TransferFunction c = pid_tf(cfg.pid, cfg.h_s);
+  const TransferFunction c = pid_controller(cfg.pid, cfg.h_s);
   std::vector<double> e(200);
   for (std::size_t i = 0; i < e.size(); ++i) e[i] = std::sin(0.05 * static_cast<double>(i)) * 1e-6;
   const std::vector<double> uc = lfilter(c, e);

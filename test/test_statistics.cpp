@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <limits>
@@ -136,6 +137,29 @@ TEST(Percentile, MatchesNumpyLinear) {
   // The argument is taken by value: the caller's vector is not sorted.
   EXPECT_EQ(v[0], 3.0);
   EXPECT_EQ(v[7], 6.0);
+}
+
+// The in-place percentile (the one the ROS diagnostics use) against a plain
+// sort-and-interpolate written here, on random samples of every size 1..60
+// and on ties, at the percentiles the project reports.
+TEST(Percentile, InPlaceEqualsSortedInterpolation) {
+  Rng rng(7);
+  for (std::size_t n = 1; n <= 60; ++n) {
+    std::vector<double> v(n);
+    for (double& x : v) x = std::floor(10.0 * rng.uniform());  // ties included
+    std::vector<double> sorted = v;
+    std::sort(sorted.begin(), sorted.end());
+    for (double pct : {0.0, 1.0, 25.0, 50.0, 95.0, 99.0, 100.0}) {
+      const double pos = pct / 100.0 * static_cast<double>(n - 1);
+      const std::size_t i = static_cast<std::size_t>(pos);
+      const double want = i + 1 < n ? sorted[i] + (pos - static_cast<double>(i)) * (sorted[i + 1] - sorted[i]) : sorted[i];
+      std::vector<double> w = v;
+      EXPECT_NEAR(percentile_in_place(w, pct), want, 1e-12) << "n " << n << " pct " << pct;
+      EXPECT_NEAR(percentile(v, pct), want, 1e-12) << "n " << n << " pct " << pct;
+    }
+  }
+  std::vector<double> none;
+  EXPECT_TRUE(std::isnan(percentile_in_place(none, 99.0)));
 }
 
 TEST(Percentile, SmallAndOddSamples) {

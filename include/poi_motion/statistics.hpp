@@ -24,6 +24,10 @@ double mean(const std::vector<double>& v);
 double stddev(const std::vector<double>& v);  //!< unbiased (n - 1)
 //! Percentile with linear interpolation between order statistics (NumPy's default).
 double percentile(std::vector<double> v, double pct);
+//! The same percentile of v, reordering v instead of copying it: no
+//! allocation (nth_element), for diagnostics in a running loop.  The one
+//! definition every p50 / p95 / p99 in the project uses.
+double percentile_in_place(std::vector<double>& v, double pct);
 inline double median(const std::vector<double>& v) { return percentile(v, 50.0); }
 
 //! Seeded random source whose sequence is fixed by the C++ standard

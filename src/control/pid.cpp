@@ -84,4 +84,53 @@ void Pid::set_gains(const PidGains& gains) {
   gains_ = gains;
 }
 
+namespace {
+// Coefficient lists in increasing powers of z^-1.
+using Poly = std::vector<double>;
+Poly poly_multiply(const Poly& p, const Poly& q) {
+  Poly r(p.size() + q.size() - 1, 0.0);
+  for (std::size_t i = 0; i < p.size(); ++i)
+    for (std::size_t j = 0; j < q.size(); ++j) r[i + j] += p[i] * q[j];
+  return r;
+}
+Poly poly_add(const Poly& p, const Poly& q) {
+  Poly r(std::max(p.size(), q.size()), 0.0);
+  for (std::size_t i = 0; i < p.size(); ++i) r[i] += p[i];
+  for (std::size_t i = 0; i < q.size(); ++i) r[i] += q[i];
+  return r;
+}
+Poly poly_scale(const Poly& p, double s) {
+  Poly r(p);
+  for (double& v : r) v *= s;
+  return r;
+}
+}  // namespace
+
+
+TransferFunction pid_transfer_function(const PidGains& gains, double h_s) {
+  gains.validate("pid");
+  require_positive("pid.h_s", h_s);
+  const double tau = gains.derivative_tau_s;
+  const double a = tau / (tau + h_s);
+  const double bd = gains.kd_n_s_per_m / (tau + h_s);
+  const Poly one_minus_az{1.0, -a};
+  const Poly diff{1.0, -1.0};
+  if (gains.ki_n_per_m_s == 0.0) {
+    // -(kp (1 - a z^-1) + bd (1 - z^-1)) / (1 - a z^-1)
+    const Poly num = poly_add(poly_scale(one_minus_az, gains.kp_n_per_m), poly_scale(diff, bd));
+    return TransferFunction{poly_scale(num, -1.0), one_minus_az};
+  }
+  const Poly den = poly_multiply(diff, one_minus_az);
+  Poly num = poly_scale(den, gains.kp_n_per_m);
+  num = poly_add(num, poly_scale(one_minus_az, gains.ki_n_per_m_s * h_s));
+  num = poly_add(num, poly_scale(poly_multiply(diff, diff), bd));
+  return TransferFunction{poly_scale(num, -1.0), den};
+}
+
+TransferFunction pid_controller(const PidGains& gains, double h_s) {
+  TransferFunction c = pid_transfer_function(gains, h_s);
+  for (double& v : c.b) v = -v;
+  return c;
+}
+
 }  // namespace poi_motion

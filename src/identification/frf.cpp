@@ -775,26 +775,6 @@ std::vector<DecadeError> fit_errors(const std::vector<double>& f_hz, const std::
 // ---------------------------------------------------------------------------
 // Feedback loop
 
-TransferFunction pid_tf(const PidGains& g, double h) {
-  g.validate("pid");
-  require_positive("h_s", h);
-  const double tau = g.derivative_tau_s;
-  // Common denominator (1 - z^-1)((tau + h) - tau z^-1).
-  const std::vector<double> den = {tau + h, -(2.0 * tau + h), tau};
-  std::vector<double> num(3, 0.0);
-  for (int i = 0; i < 3; ++i) num[static_cast<std::size_t>(i)] += g.kp_n_per_m * den[static_cast<std::size_t>(i)];
-  num[0] += g.ki_n_per_m_s * h * (tau + h);
-  num[1] -= g.ki_n_per_m_s * h * tau;
-  num[0] += g.kd_n_s_per_m;
-  num[1] -= 2.0 * g.kd_n_s_per_m;
-  num[2] += g.kd_n_s_per_m;
-  TransferFunction tf{num, den};
-  const double a0 = tf.a[0];
-  for (double& v : tf.b) v /= a0;
-  for (double& v : tf.a) v /= a0;
-  return tf;
-}
-
 LoopMargins loop_margins(const TransferFunction& plant, const PidGains& gains, double h_s, double f_min_hz,
                          double f_max_hz, int points) {
   require_positive("h_s", h_s);
@@ -802,7 +782,7 @@ LoopMargins loop_margins(const TransferFunction& plant, const PidGains& gains, d
   require(std::isfinite(f_max_hz) && f_max_hz > f_min_hz && f_max_hz < 0.5 / h_s, "f_max_hz", f_max_hz,
           "must lie in (f_min_hz, 1 / (2 h))");
   require_in_range("points", points, 10.0, 1e7);
-  const TransferFunction c = pid_tf(gains, h_s);
+  const TransferFunction c = pid_controller(gains, h_s);
   auto loop = [&](double f) { return discrete_response(c, f, h_s) * discrete_response(plant, f, h_s); };
   LoopMargins m;
   m.gain_margin_db = std::numeric_limits<double>::infinity();

@@ -240,30 +240,4 @@ std::vector<double> time_advance_transpose(const std::vector<double>& y, std::si
   return x;
 }
 
-// --- PID -----------------------------------------------------------------------
-
-TransferFunction pid_transfer_function(const PidGains& gains, double h_s) {
-  gains.validate("pid");
-  require_positive("pid.h_s", h_s);
-  const double tau = gains.derivative_tau_s;
-  const double a = tau / (tau + h_s);
-  const double bd = gains.kd_n_s_per_m / (tau + h_s);
-  const Polynomial one_minus_az{1.0, -a};
-  const Polynomial diff{1.0, -1.0};
-  if (gains.ki_n_per_m_s == 0.0) {
-    // -(kp (1 - a z^-1) + bd (1 - z^-1)) / (1 - a z^-1)
-    const Polynomial num = poly_add(poly_scale(one_minus_az, gains.kp_n_per_m), poly_scale(diff, bd));
-    return TransferFunction{poly_scale(num, -1.0), one_minus_az};
-  }
-  const Polynomial den = poly_multiply(diff, one_minus_az);
-  Polynomial num = poly_scale(den, gains.kp_n_per_m);
-  num = poly_add(num, poly_scale(one_minus_az, gains.ki_n_per_m_s * h_s));
-  num = poly_add(num, poly_scale(poly_multiply(diff, diff), bd));
-  return TransferFunction{poly_scale(num, -1.0), den};
-}
-
-TransferFunction pid_controller(const PidGains& gains, double h_s) {
-  return tf_scale(pid_transfer_function(gains, h_s), -1.0);
-}
-
 }  // namespace poi_motion

@@ -12,6 +12,7 @@
 #include <poi_motion/StateEstimate.h>
 #include <std_msgs/UInt64.h>
 
+#include "poi_motion/statistics.hpp"
 #include "poi_motion/validation.hpp"
 #include "poi_motion_ros/params.hpp"
 
@@ -35,15 +36,6 @@ double read_double(const ros::NodeHandle& pnh, const std::string& name, double f
   if (!pnh.getParam(name, v)) throw poi_motion::ConfigError(pnh.resolveName(name) + ": must be a number");
   poi_motion::require_in_range(pnh.resolveName(name), v, lo, hi);
   return v;
-}
-
-//! q-quantile of v (reordered); no allocation.
-double quantile(std::vector<double>& v, double q) {
-  if (v.empty()) return kNaN;
-  const double pos = std::ceil(q * static_cast<double>(v.size())) - 1.0;
-  const auto i = static_cast<std::size_t>(std::clamp(pos, 0.0, static_cast<double>(v.size() - 1)));
-  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(i), v.end());
-  return v[i];
 }
 
 diagnostic_msgs::KeyValue kv(const std::string& key, const std::string& value) {
@@ -274,7 +266,7 @@ void ControllerRos::publish_diagnostics(std::uint64_t k) {
   if (wall_clock_) {
     periods_scratch_s_.assign(periods_s_.begin(), periods_s_.begin() + static_cast<std::ptrdiff_t>(period_count_));
     for (double& p : periods_scratch_s_) p = std::abs(p - h_encoder_s_);
-    const double p50 = quantile(periods_scratch_s_, 0.50), p99 = quantile(periods_scratch_s_, 0.99);
+    const double p50 = poi_motion::percentile_in_place(periods_scratch_s_, 50.0), p99 = poi_motion::percentile_in_place(periods_scratch_s_, 99.0);
     const double max = periods_scratch_s_.empty()
                            ? kNaN
                            : *std::max_element(periods_scratch_s_.begin(), periods_scratch_s_.end());

@@ -10,6 +10,7 @@
 #include <diagnostic_msgs/DiagnosticArray.h>
 #include <sensor_msgs/image_encodings.h>
 
+#include "poi_motion/statistics.hpp"
 #include "poi_motion/validation.hpp"
 #include "poi_motion_ros/params.hpp"
 
@@ -41,14 +42,6 @@ int read_int(const ros::NodeHandle& pnh, const std::string& name, int fallback, 
   poi_motion::require(v >= lo && v <= hi, pnh.resolveName(name), v,
                       "must lie in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
   return v;
-}
-
-//! q-quantile (0 <= q <= 1) of v[0, n), reordering `v`; no allocation.
-double quantile(std::vector<double>& v, double q) {
-  if (v.empty()) return std::nan("");
-  const auto i = static_cast<std::ptrdiff_t>(std::min<double>(v.size() - 1, std::ceil(q * v.size()) - 1));
-  std::nth_element(v.begin(), v.begin() + std::max<std::ptrdiff_t>(i, 0), v.end());
-  return v[static_cast<std::size_t>(std::max<std::ptrdiff_t>(i, 0))];
 }
 
 diagnostic_msgs::KeyValue kv(const std::string& key, const std::string& value) {
@@ -212,7 +205,7 @@ void VisionRos::process(const sensor_msgs::ImageConstPtr& image, const poi_motio
 
 void VisionRos::publish_diagnostics() {
   latency_scratch_s_.assign(latency_s_.begin(), latency_s_.end());
-  const double p50 = quantile(latency_scratch_s_, 0.50), p99 = quantile(latency_scratch_s_, 0.99),
+  const double p50 = poi_motion::percentile_in_place(latency_scratch_s_, 50.0), p99 = poi_motion::percentile_in_place(latency_scratch_s_, 99.0),
                max = *std::max_element(latency_s_.begin(), latency_s_.end());
   static const char* const kNames[kStatusCount] = {"frames found", "frames no die", "frames partial die",
                                                    "frames several candidates", "frames bad image"};

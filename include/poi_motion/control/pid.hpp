@@ -14,6 +14,8 @@
 
 #include <string>
 
+#include "poi_motion/transfer_function.hpp"
+
 namespace poi_motion {
 
 struct PidGains {
@@ -30,6 +32,17 @@ struct PidGains {
   void validate(const std::string& prefix = "pid") const;
   std::string to_string() const;
 };
+
+//! Exact transfer function of Pid::update (e = z_hat - r [m] -> force [N],
+//! minus sign included), ignoring the limits:
+//! -(kp + ki h / (1 - z^-1) + kd (1 - z^-1) / (tau + h - tau z^-1)); with
+//! ki = 0 the integrator's pole is left out, not cancelled.  The one
+//! definition of the PID's law as a filter (identification's loop margins and
+//! learning's models use it).  Throws ConfigError on bad gains (prefix
+//! "pid") or h_s <= 0.
+TransferFunction pid_transfer_function(const PidGains& gains, double h_s);
+//! The same controller in the seed's convention u = C (r - y): -pid_transfer_function().
+TransferFunction pid_controller(const PidGains& gains, double h_s);
 
 class Pid {
  public:

@@ -71,6 +71,8 @@
 #include <string>
 #include <vector>
 
+#include "poi_motion/transfer_function.hpp"
+
 namespace poi_motion {
 
 enum class FilterBand { kLowPass, kHighPass };
@@ -80,11 +82,6 @@ using SosSection = std::array<double, 6>;
 //! Cascade of second-order sections, applied first to last.
 using Sos = std::vector<SosSection>;
 
-//! Transfer function b(z^-1) / a(z^-1), coefficients in increasing powers of z^-1.
-struct TransferFunction {
-  std::vector<double> b;  //!< numerator
-  std::vector<double> a;  //!< denominator, a[0] != 0
-};
 
 //! Zeros, poles and gain (digital, z-plane).
 struct Zpk {

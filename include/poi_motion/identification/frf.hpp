@@ -274,12 +274,7 @@ std::vector<DecadeError> fit_errors(const std::vector<double>& f_hz,
 // ---------------------------------------------------------------------------
 // Feedback loop
 
-//! The Pid's discrete law as b(z^-1) / a(z^-1) from e = r - y to the force
-//! (Pid::update(y - r) = C (r - y)), ignoring limits:
-//! C = kp + ki h / (1 - z^-1) + kd (1 - z^-1) / (tau + h - tau z^-1).
-TransferFunction pid_tf(const PidGains& gains, double h_s);
-
-//! Margins of the loop L = C P (P discrete, C = pid_tf).
+//! Margins of the loop L = C P (P discrete, C = pid_controller of control/pid.hpp).
 struct LoopMargins {
   double crossover_hz = 0.0;          //!< first |L| = 1 crossing [Hz] (0 if none on the grid)
   double phase_margin_deg = 0.0;      //!< smallest phase margin over all |L| = 1 crossings [deg] (inf if none)

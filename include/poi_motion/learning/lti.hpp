@@ -201,13 +201,5 @@ class LtiFilter {
   std::size_t cap_ = 0;
 };
 
-// --- the PID of control/pid.hpp ---------------------------------------------
-
-//! Exact transfer function of Pid::update (e = z_hat - r [m] -> force [N],
-//! minus sign included), see the header comment.  Throws ConfigError on bad
-//! gains (prefix "pid") or h_s <= 0.
-TransferFunction pid_transfer_function(const PidGains& gains, double h_s);
-//! The same controller in the seed's convention u = C (r - y): -pid_transfer_function().
-TransferFunction pid_controller(const PidGains& gains, double h_s);
 
 }  // namespace poi_motion
