@@ -5,6 +5,7 @@
 #include <ros/ros.h>
 
 #include <string>
+#include <vector>
 
 #include "poi_motion/experiment/scenario.hpp"
 #include "poi_motion/validation.hpp"
@@ -29,7 +30,25 @@ T optional_param(const ros::NodeHandle& pnh, const std::string& name, const T& f
   return v;
 }
 
-//! A required string parameter; throws poi_motion::ConfigError naming it.
+//! The same for a number, then checked to lie in [lo, hi]: "<name> = <value>:
+//! must lie in [lo, hi]".
+template <class T>
+T optional_param(const ros::NodeHandle& pnh, const std::string& name, const T& fallback, const char* type, double lo,
+                 double hi) {
+  const T v = optional_param<T>(pnh, name, fallback, type);
+  poi_motion::require_in_range(pnh.resolveName(name), static_cast<double>(v), lo, hi);
+  return v;
+}
+
+//! The one way every poi_motion component reads its parameters: the two
+//! above and this.  A required string parameter; throws
+//! poi_motion::ConfigError naming it.
 std::string required_string_param(const ros::NodeHandle& pnh, const std::string& name, const char* what);
+
+//! A list of topic names, given as a list or as one space-separated string
+//! (what roslaunch passes most easily); throws poi_motion::ConfigError when
+//! required and absent or empty, or of another type.
+std::vector<std::string> topic_list_param(const ros::NodeHandle& pnh, const std::string& key, bool required,
+                                          const std::vector<std::string>& fallback);
 
 }  // namespace poi_motion_ros

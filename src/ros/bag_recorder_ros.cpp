@@ -18,43 +18,19 @@ namespace {
 
 constexpr double kPollS = 0.05;
 
-std::vector<std::string> read_names(const ros::NodeHandle& pnh, const std::string& key, bool required,
-                                    const std::vector<std::string>& fallback) {
-  if (!pnh.hasParam(key)) {
-    if (required) throw poi_motion::ConfigError(pnh.resolveName(key) + ": missing (a list of topic names)");
-    return fallback;
-  }
-  std::vector<std::string> v;
-  if (!pnh.getParam(key, v)) {
-    // roslaunch passes a space-separated string more easily than a list.
-    std::string s;
-    if (!pnh.getParam(key, s)) throw poi_motion::ConfigError(pnh.resolveName(key) + ": must be a list of topic names");
-    std::istringstream in(s);
-    for (std::string t; in >> t;) v.push_back(t);
-  }
-  if (required && v.empty()) throw poi_motion::ConfigError(pnh.resolveName(key) + ": must name at least one topic");
-  return v;
-}
-
 }  // namespace
 
 BagRecorderRos::BagRecorderRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
-  if (!pnh_.getParam("bag", path_) || path_.empty())
-    throw poi_motion::ConfigError(pnh_.resolveName("bag") + ": missing (the output .bag path)");
-  for (const std::string& t : read_names(pnh_, "topics", true, {})) topics_.push_back(nh_.resolveName(t));
-  for (const std::string& t : read_names(pnh_, "wait_for", false, topics_)) {
+  path_ = required_string_param(pnh_, "bag", "the output .bag path");
+  for (const std::string& t : topic_list_param(pnh_, "topics", true, {})) topics_.push_back(nh_.resolveName(t));
+  for (const std::string& t : topic_list_param(pnh_, "wait_for", false, topics_)) {
     const std::string r = nh_.resolveName(t);
     if (std::find(topics_.begin(), topics_.end(), r) == topics_.end())
       throw poi_motion::ConfigError(pnh_.resolveName("wait_for") + " = " + t + ": not one of ~topics");
     wait_for_.push_back(r);
   }
-  int queue = 1000000;
-  if (pnh_.hasParam("queue_size") && !pnh_.getParam("queue_size", queue))
-    throw poi_motion::ConfigError(pnh_.resolveName("queue_size") + ": must be an integer");
-  poi_motion::require_in_range(pnh_.resolveName("queue_size"), queue, 1, 100000000);
-  if (pnh_.hasParam("quiet_s") && !pnh_.getParam("quiet_s", quiet_s_))
-    throw poi_motion::ConfigError(pnh_.resolveName("quiet_s") + ": must be a number");
-  poi_motion::require_in_range(pnh_.resolveName("quiet_s"), quiet_s_, 0.0, 60.0);
+  const int queue = optional_param(pnh_, "queue_size", 1000000, "an integer", 1, 100000000);
+  quiet_s_ = optional_param(pnh_, "quiet_s", quiet_s_, "a number of seconds", 0.0, 60.0);
   summary_topic_ = nh_.resolveName(optional_param<std::string>(pnh_, "close_after", "trial_summary", "a topic name"));
 
   const std::filesystem::path folder = std::filesystem::path(path_).parent_path();

@@ -14,6 +14,7 @@
 
 #include "poi_motion/statistics.hpp"
 #include "poi_motion/validation.hpp"
+#include "poi_motion_ros/diagnostics.hpp"
 #include "poi_motion_ros/params.hpp"
 
 namespace poi_motion_ros {
@@ -23,34 +24,6 @@ namespace {
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kAckPollS = 0.01;  // vision/measurement connection check until vision/ack is advertised
 
-bool read_bool(const ros::NodeHandle& pnh, const std::string& name, bool fallback) {
-  if (!pnh.hasParam(name)) return fallback;
-  bool v = fallback;
-  if (!pnh.getParam(name, v)) throw poi_motion::ConfigError(pnh.resolveName(name) + ": must be a boolean");
-  return v;
-}
-
-double read_double(const ros::NodeHandle& pnh, const std::string& name, double fallback, double lo, double hi) {
-  if (!pnh.hasParam(name)) return fallback;
-  double v = fallback;
-  if (!pnh.getParam(name, v)) throw poi_motion::ConfigError(pnh.resolveName(name) + ": must be a number");
-  poi_motion::require_in_range(pnh.resolveName(name), v, lo, hi);
-  return v;
-}
-
-diagnostic_msgs::KeyValue kv(const std::string& key, const std::string& value) {
-  diagnostic_msgs::KeyValue k;
-  k.key = key;
-  k.value = value;
-  return k;
-}
-
-std::string fmt(double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.6g", v);
-  return buf;
-}
-
 }  // namespace
 
 ControllerRos::ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh)
@@ -58,8 +31,8 @@ ControllerRos::ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh)
 
 ControllerRos::ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_motion::Scenario& sc)
     : nh_(nh), pnh_(pnh), ctl_(sc.controller_params()), h_encoder_s_(sc.h_encoder_s) {
-  wall_clock_ = read_bool(pnh_, "wall_clock", false);
-  const double diag_period_s = read_double(pnh_, "diagnostics_period_s", 0.1, 0.0, 1e6);
+  wall_clock_ = optional_param(pnh_, "wall_clock", false, "a bool");
+  const double diag_period_s = optional_param(pnh_, "diagnostics_period_s", 0.1, "a number of seconds", 0.0, 1e6);
   const long long diag_ticks = diag_period_s > 0.0 ? std::max(1LL, std::llround(diag_period_s / h_encoder_s_)) : 0;
   diagnostics_ticks_ = static_cast<std::uint64_t>(diag_ticks);
   pending_.reserve(kPendingCapacity);
@@ -246,23 +219,23 @@ void ControllerRos::publish_diagnostics(std::uint64_t k) {
                                          : static_cast<std::int64_t>(k) + 1;
     const double since_s = static_cast<double>(since_ticks) * h_encoder_s_;
     st.level = diagnostic_msgs::DiagnosticStatus::WARN;
-    st.message = "encoder-only: no camera frame for " + fmt(since_s * 1e3) + " ms";
+    st.message = "encoder-only: no camera frame for " + diag_number(since_s * 1e3) + " ms";
   } else {
     st.level = diagnostic_msgs::DiagnosticStatus::OK;
     st.message = "fusing camera frames";
   }
-  st.values.push_back(kv("tick", std::to_string(k)));
-  st.values.push_back(kv("vision rate [Hz]", fmt(rate_hz)));
-  st.values.push_back(kv("measurements received", std::to_string(received_)));
-  st.values.push_back(kv("frames fused", std::to_string(d.frames_fused)));
-  st.values.push_back(kv("frames gated", std::to_string(d.frames_gated)));
-  st.values.push_back(kv("frames stale die", std::to_string(d.frames_stale_die)));
-  st.values.push_back(kv("frames too old", std::to_string(d.frames_too_old)));
-  st.values.push_back(kv("vision_lost", d.vision_lost ? "true" : "false"));
-  st.values.push_back(kv("slip alarms", std::to_string(d.slip_alarms)));
-  st.values.push_back(kv("mode", std::to_string(d.mode)));
-  st.values.push_back(kv("encoder gaps", std::to_string(encoder_gaps_)));
-  st.values.push_back(kv("encoder stale", std::to_string(encoder_stale_)));
+  st.values.push_back(diag_kv("tick", std::to_string(k)));
+  st.values.push_back(diag_kv("vision rate [Hz]", diag_number(rate_hz)));
+  st.values.push_back(diag_kv("measurements received", std::to_string(received_)));
+  st.values.push_back(diag_kv("frames fused", std::to_string(d.frames_fused)));
+  st.values.push_back(diag_kv("frames gated", std::to_string(d.frames_gated)));
+  st.values.push_back(diag_kv("frames stale die", std::to_string(d.frames_stale_die)));
+  st.values.push_back(diag_kv("frames too old", std::to_string(d.frames_too_old)));
+  st.values.push_back(diag_kv("vision_lost", d.vision_lost ? "true" : "false"));
+  st.values.push_back(diag_kv("slip alarms", std::to_string(d.slip_alarms)));
+  st.values.push_back(diag_kv("mode", std::to_string(d.mode)));
+  st.values.push_back(diag_kv("encoder gaps", std::to_string(encoder_gaps_)));
+  st.values.push_back(diag_kv("encoder stale", std::to_string(encoder_stale_)));
   if (wall_clock_) {
     periods_scratch_s_.assign(periods_s_.begin(), periods_s_.begin() + static_cast<std::ptrdiff_t>(period_count_));
     for (double& p : periods_scratch_s_) p = std::abs(p - h_encoder_s_);
@@ -270,12 +243,12 @@ void ControllerRos::publish_diagnostics(std::uint64_t k) {
     const double max = periods_scratch_s_.empty()
                            ? kNaN
                            : *std::max_element(periods_scratch_s_.begin(), periods_scratch_s_.end());
-    st.values.push_back(kv("deadline misses", std::to_string(deadline_misses_)));
-    st.values.push_back(kv("callback max [us]", fmt(max_callback_s_ * 1e6)));
-    st.values.push_back(kv("tick jitter p50 [us]", fmt(p50 * 1e6)));
-    st.values.push_back(kv("tick jitter p99 [us]", fmt(p99 * 1e6)));
-    st.values.push_back(kv("tick jitter max [us]", fmt(max * 1e6)));
-    st.values.push_back(kv("tick jitter samples", std::to_string(period_count_)));
+    st.values.push_back(diag_kv("deadline misses", std::to_string(deadline_misses_)));
+    st.values.push_back(diag_kv("callback max [us]", diag_number(max_callback_s_ * 1e6)));
+    st.values.push_back(diag_kv("tick jitter p50 [us]", diag_number(p50 * 1e6)));
+    st.values.push_back(diag_kv("tick jitter p99 [us]", diag_number(p99 * 1e6)));
+    st.values.push_back(diag_kv("tick jitter max [us]", diag_number(max * 1e6)));
+    st.values.push_back(diag_kv("tick jitter samples", std::to_string(period_count_)));
     if (deadline_misses_ > 0 && st.level == diagnostic_msgs::DiagnosticStatus::OK) {
       st.level = diagnostic_msgs::DiagnosticStatus::WARN;
       st.message = std::to_string(deadline_misses_) + " deadline misses";

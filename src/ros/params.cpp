@@ -66,13 +66,7 @@ poi_motion::Scenario load_scenario_from_params(const ros::NodeHandle& pnh, std::
   if (override_text(pnh, "machine", machine)) {
     sc.set_machine(poi_motion::parse_machine(machine, pnh.resolveName("machine")));
   }
-  int seed = static_cast<int>(sc.seed);
-  if (pnh.hasParam("seed")) {
-    if (!pnh.getParam("seed", seed)) {
-      throw poi_motion::ConfigError(pnh.resolveName("seed") + ": must be an integer >= 0");
-    }
-    poi_motion::require(seed >= 0, pnh.resolveName("seed"), seed, "must be an integer >= 0");
-  }
+  const int seed = optional_param(pnh, "seed", static_cast<int>(sc.seed), "an integer >= 0", 0.0, 2147483647.0);
   if (seed_out) *seed_out = static_cast<std::uint64_t>(seed);
   return sc;
 }
@@ -80,6 +74,24 @@ poi_motion::Scenario load_scenario_from_params(const ros::NodeHandle& pnh, std::
 }  // namespace poi_motion_ros
 
 namespace poi_motion_ros {
+
+std::vector<std::string> topic_list_param(const ros::NodeHandle& pnh, const std::string& key, bool required,
+                                    const std::vector<std::string>& fallback) {
+  if (!pnh.hasParam(key)) {
+    if (required) throw poi_motion::ConfigError(pnh.resolveName(key) + ": missing (a list of topic names)");
+    return fallback;
+  }
+  std::vector<std::string> v;
+  if (!pnh.getParam(key, v)) {
+    // roslaunch passes a space-separated string more easily than a list.
+    std::string s;
+    if (!pnh.getParam(key, s)) throw poi_motion::ConfigError(pnh.resolveName(key) + ": must be a list of topic names");
+    std::istringstream in(s);
+    for (std::string t; in >> t;) v.push_back(t);
+  }
+  if (required && v.empty()) throw poi_motion::ConfigError(pnh.resolveName(key) + ": must name at least one topic");
+  return v;
+}
 
 std::string required_string_param(const ros::NodeHandle& pnh, const std::string& name, const char* what) {
   std::string v;

@@ -19,6 +19,7 @@
 #include "poi_motion/StateEstimate.h"
 #include "poi_motion/TrialSummary.h"
 #include "poi_motion/validation.hpp"
+#include "poi_motion_ros/diagnostics.hpp"
 #include "poi_motion_ros/params.hpp"
 
 #include "poi_motion/VisionMeasurement.h"
@@ -574,27 +575,18 @@ bool TableSimRos::end_tick(double force_n, double z_hat_m, bool have_command, st
 }
 
 void TableSimRos::publish_diagnostics() {
-  const auto kv = [](const char* key, std::uint64_t v) {
-    diagnostic_msgs::KeyValue k;
-    k.key = key;
-    k.value = std::to_string(v);
-    return k;
-  };
   diagnostic_msgs::DiagnosticStatus st;
   st.name = "poi_motion table_sim";
   st.hardware_id = "poi_motion";
-  st.values.push_back(kv("ticks done", static_cast<std::uint64_t>(stats_.ticks_done)));
-  st.values.push_back(kv("ticks total", static_cast<std::uint64_t>(total_ticks_)));
-  st.values.push_back(kv("missed commands", stats_.missed_commands));
-  st.values.push_back(kv("stale commands", stats_.stale_commands));
-  st.values.push_back(kv("non-finite commands", stats_.bad_commands));
-  st.values.push_back(kv("measurements published", stats_.measurements_published));
-  st.values.push_back(kv("late measurements", stats_.late_measurements));
-  st.values.push_back(kv("frames without vision", stats_.frames_without_vision));
-  diagnostic_msgs::KeyValue mode;
-  mode.key = "mode";
-  mode.value = opt_.lockstep ? "lock-step" : "wall clock";
-  st.values.push_back(mode);
+  st.values.push_back(diag_kv("ticks done", static_cast<std::uint64_t>(stats_.ticks_done)));
+  st.values.push_back(diag_kv("ticks total", static_cast<std::uint64_t>(total_ticks_)));
+  st.values.push_back(diag_kv("missed commands", stats_.missed_commands));
+  st.values.push_back(diag_kv("stale commands", stats_.stale_commands));
+  st.values.push_back(diag_kv("non-finite commands", stats_.bad_commands));
+  st.values.push_back(diag_kv("measurements published", stats_.measurements_published));
+  st.values.push_back(diag_kv("late measurements", stats_.late_measurements));
+  st.values.push_back(diag_kv("frames without vision", stats_.frames_without_vision));
+  st.values.push_back(diag_kv("mode", opt_.lockstep ? "lock-step" : "wall clock"));
   std::ostringstream msg;
   const auto add = [&msg](std::uint64_t n, const char* what) {
     if (n > 0) msg << (msg.tellp() > 0 ? "; " : "") << n << " " << what;

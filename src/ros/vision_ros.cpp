@@ -12,6 +12,7 @@
 
 #include "poi_motion/statistics.hpp"
 #include "poi_motion/validation.hpp"
+#include "poi_motion_ros/diagnostics.hpp"
 #include "poi_motion_ros/params.hpp"
 
 namespace poi_motion_ros {
@@ -28,35 +29,6 @@ static_assert(static_cast<int>(DieStatus::kSeveralCandidates) == Msg::STATUS_SEV
               "DieStatus numbering");
 static_assert(static_cast<int>(DieStatus::kBadImage) == Msg::STATUS_BAD_IMAGE, "DieStatus numbering");
 
-std::string read_string(const ros::NodeHandle& pnh, const std::string& name, const std::string& fallback) {
-  if (!pnh.hasParam(name)) return fallback;
-  std::string v;
-  if (!pnh.getParam(name, v)) throw poi_motion::ConfigError(pnh.resolveName(name) + ": must be a string");
-  return v;
-}
-
-int read_int(const ros::NodeHandle& pnh, const std::string& name, int fallback, int lo, int hi) {
-  if (!pnh.hasParam(name)) return fallback;
-  int v = 0;
-  if (!pnh.getParam(name, v)) throw poi_motion::ConfigError(pnh.resolveName(name) + ": must be an integer");
-  poi_motion::require(v >= lo && v <= hi, pnh.resolveName(name), v,
-                      "must lie in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
-  return v;
-}
-
-diagnostic_msgs::KeyValue kv(const std::string& key, const std::string& value) {
-  diagnostic_msgs::KeyValue k;
-  k.key = key;
-  k.value = value;
-  return k;
-}
-
-std::string fmt(double v, const char* f = "%.6g") {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, f, v);
-  return buf;
-}
-
 }  // namespace
 
 VisionRos::VisionRos(ros::NodeHandle nh, ros::NodeHandle pnh)
@@ -64,7 +36,7 @@ VisionRos::VisionRos(ros::NodeHandle nh, ros::NodeHandle pnh)
 
 VisionRos::VisionRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_motion::Scenario& sc)
     : nh_(nh), pnh_(pnh), localizer_(sc.localizer), h_encoder_s_(sc.h_encoder_s), it_(nh) {
-  const std::string mode = read_string(pnh_, "processing_delay_mode", "sim");
+  const std::string mode = optional_param<std::string>(pnh_, "processing_delay_mode", "sim", "a string");
   if (mode == "sim") {
     delay_mode_ = DelayMode::kSim;
   } else if (mode == "wall") {
@@ -73,7 +45,7 @@ VisionRos::VisionRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_motion::
     throw poi_motion::ConfigError(pnh_.resolveName("processing_delay_mode") + " = '" + mode +
                                   "': must be 'sim' or 'wall'");
   }
-  diagnostics_every_frames_ = read_int(pnh_, "diagnostics_every_frames", 100, 0, 1000000);
+  diagnostics_every_frames_ = optional_param(pnh_, "diagnostics_every_frames", 100, "an integer", 0, 1000000);
   latency_s_.reserve(static_cast<std::size_t>(diagnostics_every_frames_));
   latency_scratch_s_.reserve(static_cast<std::size_t>(diagnostics_every_frames_));
 
@@ -220,12 +192,12 @@ void VisionRos::publish_diagnostics() {
     st.level = diagnostic_msgs::DiagnosticStatus::WARN;
     st.message = "no die found in the last " + std::to_string(latency_s_.size()) + " frames";
   }
-  st.values.push_back(kv("frames", std::to_string(processed_)));
-  for (std::size_t i = 0; i < kStatusCount; ++i) st.values.push_back(kv(kNames[i], std::to_string(status_counts_[i])));
-  st.values.push_back(kv("frames unmatched", std::to_string(unmatched_)));
-  st.values.push_back(kv("latency p50 [ms]", fmt(p50 * 1e3)));
-  st.values.push_back(kv("latency p99 [ms]", fmt(p99 * 1e3)));
-  st.values.push_back(kv("latency max [ms]", fmt(max * 1e3)));
+  st.values.push_back(diag_kv("frames", std::to_string(processed_)));
+  for (std::size_t i = 0; i < kStatusCount; ++i) st.values.push_back(diag_kv(kNames[i], std::to_string(status_counts_[i])));
+  st.values.push_back(diag_kv("frames unmatched", std::to_string(unmatched_)));
+  st.values.push_back(diag_kv("latency p50 [ms]", diag_number(p50 * 1e3)));
+  st.values.push_back(diag_kv("latency p99 [ms]", diag_number(p99 * 1e3)));
+  st.values.push_back(diag_kv("latency max [ms]", diag_number(max * 1e3)));
   diagnostic_msgs::DiagnosticArray arr;
   arr.header.stamp = ros::Time::now();
   arr.status.push_back(st);
