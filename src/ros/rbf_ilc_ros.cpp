@@ -37,26 +37,21 @@ poi_motion::FeedforwardParameters trial_parameters(const poi_motion::TrialData& 
 }
 
 RbfIlcRos::RbfIlcRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
-  try {
-    const poi_motion::FlexibleSetup setup =
-        poi_motion::load_flexible_setup(required_string_param(pnh_, "setup_file", "config/flexible_machine.yaml"));
-    const poi_motion::FlexibleModels models =
-        poi_motion::load_flexible_models(required_string_param(pnh_, "models_file", "config/flexible_models.yaml"));
-    poi_motion::LearningConfig cfg = poi_motion::load_learning_config(
-        required_string_param(pnh_, "learning_file", "config/flexible_learning.yaml"), setup.machine.h_s);
-    const std::string error = optional_param<std::string>(pnh_, "error", "", "a string");
-    if (!error.empty()) cfg.signal = poi_motion::parse_learning_signal(error, pnh_.resolveName("error"));
-    if (cfg.method == poi_motion::LearningMethod::kNormOptimal) {
-      throw poi_motion::ConfigError(cfg.source + ": learning.method = 'norm_optimal': the node hands theta to the "
-                                    "controller; norm-optimal ILC has no theta (use poi_learn)");
-    }
-    learner_ = std::make_unique<poi_motion::PoiLearner>(poi_motion::learning_loop(setup), models, cfg);
-    report_ = optional_param<std::string>(pnh_, "report", "", "a folder path");
-    bag_ = optional_param<std::string>(pnh_, "bag", "", "a .bag path");
-  } catch (const std::exception& e) {
-    ROS_FATAL("rbf_ilc: %s", e.what());
-    throw;
+  const poi_motion::FlexibleSetup setup =
+      poi_motion::load_flexible_setup(required_string_param(pnh_, "setup_file", "config/flexible_machine.yaml"));
+  const poi_motion::FlexibleModels models =
+      poi_motion::load_flexible_models(required_string_param(pnh_, "models_file", "config/flexible_models.yaml"));
+  poi_motion::LearningConfig cfg = poi_motion::load_learning_config(
+      required_string_param(pnh_, "learning_file", "config/flexible_learning.yaml"), setup.machine.h_s);
+  const std::string error = optional_param<std::string>(pnh_, "error", "", "a string");
+  if (!error.empty()) cfg.signal = poi_motion::parse_learning_signal(error, pnh_.resolveName("error"));
+  if (cfg.method == poi_motion::LearningMethod::kNormOptimal) {
+    throw poi_motion::ConfigError(cfg.source + ": learning.method = 'norm_optimal': the node hands theta to the "
+                                  "controller; norm-optimal ILC has no theta (use poi_learn)");
   }
+  learner_ = std::make_unique<poi_motion::PoiLearner>(poi_motion::learning_loop(setup), models, cfg);
+  report_ = optional_param<std::string>(pnh_, "report", "", "a folder path");
+  bag_ = optional_param<std::string>(pnh_, "bag", "", "a .bag path");
   if (!report_.empty()) std::filesystem::create_directories(report_);
   if (!bag_.empty()) {
     rosbag::Bag bag(bag_, rosbag::bagmode::Read);  // throws rosbag::BagException naming the file

@@ -1,20 +1,10 @@
 // The table simulator as a node: a shell around TableSimRos (see its header).
-#include <ros/ros.h>
-
-#include "poi_motion/validation.hpp"
+// Exit status 1 also when the run failed (no controller came).
+#include "poi_motion_ros/node_main.hpp"
 #include "poi_motion_ros/table_sim_ros.hpp"
 
 int main(int argc, char** argv) {
-  ros::init(argc, argv, "table_sim");
-  ros::NodeHandle nh, pnh("~");
-  try {
-    poi_motion_ros::TableSimRos sim(nh, pnh);
-    ros::spin();
-    return sim.failed() ? 1 : 0;
-  } catch (const poi_motion::ConfigError&) {
-    return 1;  // already reported with ROS_FATAL by the constructor
-  } catch (const std::exception& e) {
-    ROS_FATAL("table_sim: %s", e.what());
-    return 1;
-  }
+  return poi_motion_ros::run_node<poi_motion_ros::TableSimRos>(
+      argc, argv, "table_sim", [](const poi_motion_ros::TableSimRos&) { return false; },
+      [](const poi_motion_ros::TableSimRos& sim) { return sim.failed() ? 1 : 0; });
 }

@@ -104,21 +104,16 @@ TableSimOptions TableSimRos::read_options(const ros::NodeHandle& pnh) {
 }
 
 TableSimRos::TableSimRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
-  try {
-    sc_ = load_scenario_from_params(pnh_, &seed_);
-    opt_ = read_options(pnh_);
-    use_sim_time_ = false;
-    ros::param::get("/use_sim_time", use_sim_time_);
-    if (opt_.lockstep && !use_sim_time_) {
-      throw ConfigError(pnh_.resolveName("lockstep") +
-                        " = true needs /use_sim_time = true (the simulator drives /clock; set it in the launch "
-                        "file before any node starts), or ~lockstep false for the wall-clock mode");
-    }
-    machine_ = std::make_unique<poi_motion::SimulatedMachine>(sc_, seed_);
-  } catch (const std::exception& e) {
-    ROS_FATAL("table_sim: %s", e.what());
-    throw ConfigError(e.what());
+  sc_ = load_scenario_from_params(pnh_, &seed_);
+  opt_ = read_options(pnh_);
+  use_sim_time_ = false;
+  ros::param::get("/use_sim_time", use_sim_time_);
+  if (opt_.lockstep && !use_sim_time_) {
+    throw ConfigError(pnh_.resolveName("lockstep") +
+                      " = true needs /use_sim_time = true (the simulator drives /clock; set it in the launch "
+                      "file before any node starts), or ~lockstep false for the wall-clock mode");
   }
+  machine_ = std::make_unique<poi_motion::SimulatedMachine>(sc_, seed_);
   full_ = sc_.machine == poi_motion::Machine::kFull;
   ticks_per_die_ = sc_.ticks_per_iteration();
   total_ticks_ = sc_.total_ticks();

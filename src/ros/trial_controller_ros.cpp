@@ -16,33 +16,28 @@ constexpr std::size_t kQueue = 1000;
 
 TrialControllerRos::TrialControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh)
     : nh_(nh), pnh_(pnh), pid_(poi_motion::PidGains{}, 1.0) {
-  try {
-    setup_ = poi_motion::load_flexible_setup(required_string_param(pnh_, "setup_file", "config/flexible_machine.yaml"));
-    const poi_motion::FlexibleModels models =
-        poi_motion::load_flexible_models(required_string_param(pnh_, "models_file", "config/flexible_models.yaml"));
-    const poi_motion::LearningConfig cfg = poi_motion::load_learning_config(
-        required_string_param(pnh_, "learning_file", "config/flexible_learning.yaml"), setup_.machine.h_s);
-    task_name_ = optional_param<std::string>(pnh_, "task", "default", "a string");
-    ref_ = poi_motion::generate_reference(poi_motion::select_task(setup_, task_name_, pnh_.resolveName("task")),
-                                          setup_.machine.h_s);
-    learner_ = std::make_unique<poi_motion::PoiLearner>(poi_motion::learning_loop(setup_), models, cfg);
-    learn_ = optional_param(pnh_, "learn", learn_, "a bool");
-    poi_motion::FeedforwardParameters p0 = learner_->initial();
-    const std::vector<double> theta0 = optional_param(pnh_, "initial_theta", std::vector<double>{}, "a list of numbers");
-    if (!theta0.empty()) {
-      poi_motion::require(theta0.size() == static_cast<std::size_t>(p0.theta.size()),
-                          pnh_.resolveName("initial_theta") + " (length)", static_cast<double>(theta0.size()),
-                          "must have n_theta = " + std::to_string(p0.theta.size()) + " entries");
-      for (std::size_t i = 0; i < theta0.size(); ++i) p0.theta[static_cast<Eigen::Index>(i)] = theta0[i];
-    }
-    y_.reserve(ref_.size());
-    acc_.reserve(ref_.size());
-    z_true_.reserve(ref_.size());
-    prepare_trial(0, p0);  // throws for a theta whose B is unstable
-  } catch (const std::exception& e) {
-    ROS_FATAL("trial_controller: %s", e.what());
-    throw;
+  setup_ = poi_motion::load_flexible_setup(required_string_param(pnh_, "setup_file", "config/flexible_machine.yaml"));
+  const poi_motion::FlexibleModels models =
+      poi_motion::load_flexible_models(required_string_param(pnh_, "models_file", "config/flexible_models.yaml"));
+  const poi_motion::LearningConfig cfg = poi_motion::load_learning_config(
+      required_string_param(pnh_, "learning_file", "config/flexible_learning.yaml"), setup_.machine.h_s);
+  task_name_ = optional_param<std::string>(pnh_, "task", "default", "a string");
+  ref_ = poi_motion::generate_reference(poi_motion::select_task(setup_, task_name_, pnh_.resolveName("task")),
+                                        setup_.machine.h_s);
+  learner_ = std::make_unique<poi_motion::PoiLearner>(poi_motion::learning_loop(setup_), models, cfg);
+  learn_ = optional_param(pnh_, "learn", learn_, "a bool");
+  poi_motion::FeedforwardParameters p0 = learner_->initial();
+  const std::vector<double> theta0 = optional_param(pnh_, "initial_theta", std::vector<double>{}, "a list of numbers");
+  if (!theta0.empty()) {
+    poi_motion::require(theta0.size() == static_cast<std::size_t>(p0.theta.size()),
+                        pnh_.resolveName("initial_theta") + " (length)", static_cast<double>(theta0.size()),
+                        "must have n_theta = " + std::to_string(p0.theta.size()) + " entries");
+    for (std::size_t i = 0; i < theta0.size(); ++i) p0.theta[static_cast<Eigen::Index>(i)] = theta0[i];
   }
+  y_.reserve(ref_.size());
+  acc_.reserve(ref_.size());
+  z_true_.reserve(ref_.size());
+  prepare_trial(0, p0);  // throws for a theta whose B is unstable
   const ros::TransportHints hints = ros::TransportHints().tcpNoDelay();
   command_pub_ = nh_.advertise<poi_motion::ForceCommand>("command", kQueue);
   data_pub_ = nh_.advertise<poi_motion::TrialData>("trial/data", 10, /*latch=*/true);

@@ -23,32 +23,27 @@ constexpr double kRecorderCloseTimeoutS = 60.0;
 }  // namespace
 
 WirebonderSimRos::WirebonderSimRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {
-  try {
-    setup_ = poi_motion::load_flexible_setup(required_string_param(pnh_, "setup_file", "config/flexible_machine.yaml"));
-    const std::string task = optional_param<std::string>(pnh_, "task", "default", "a string");
-    ref_ = poi_motion::generate_reference(poi_motion::select_task(setup_, task, pnh_.resolveName("task")),
-                                          setup_.machine.h_s);
-    const int trials = optional_param(pnh_, "trials", 5, "an integer");
-    poi_motion::require(trials >= 1 && trials <= 10000, pnh_.resolveName("trials"), trials,
-                        "must be an integer in [1, 10000]");
-    trials_ = static_cast<std::uint32_t>(trials);
-    const int seed = optional_param(pnh_, "seed", static_cast<int>(setup_.machine.seed), "an integer");
-    poi_motion::require(seed >= 0, pnh_.resolveName("seed"), seed, "must be an integer >= 0");
-    seed_ = static_cast<std::uint64_t>(seed);
-    start_timeout_s_ = optional_param(pnh_, "start_timeout_s", start_timeout_s_, "a number of seconds");
-    poi_motion::require_in_range(pnh_.resolveName("start_timeout_s"), start_timeout_s_, 0.0, 1e6);
-    shutdown_when_done_ = optional_param(pnh_, "shutdown_when_done", shutdown_when_done_, "a bool");
-    wait_for_summary_ = optional_param(pnh_, "wait_for_summary_subscriber", wait_for_summary_, "a bool");
-    wait_for_recorder_ = optional_param(pnh_, "wait_for_recorder", wait_for_recorder_, "a bool");
-    min_summary_subscribers_ = optional_param(pnh_, "min_summary_subscribers", min_summary_subscribers_, "an integer");
-    poi_motion::require(min_summary_subscribers_ >= 1 && min_summary_subscribers_ <= 100,
-                        pnh_.resolveName("min_summary_subscribers"), min_summary_subscribers_,
-                        "must be an integer in [1, 100]");
-    ros::param::param("/use_sim_time", use_sim_time_, false);
-  } catch (const std::exception& e) {
-    ROS_FATAL("wirebonder_sim: %s", e.what());
-    throw;
-  }
+  setup_ = poi_motion::load_flexible_setup(required_string_param(pnh_, "setup_file", "config/flexible_machine.yaml"));
+  const std::string task = optional_param<std::string>(pnh_, "task", "default", "a string");
+  ref_ = poi_motion::generate_reference(poi_motion::select_task(setup_, task, pnh_.resolveName("task")),
+                                        setup_.machine.h_s);
+  const int trials = optional_param(pnh_, "trials", 5, "an integer");
+  poi_motion::require(trials >= 1 && trials <= 10000, pnh_.resolveName("trials"), trials,
+                      "must be an integer in [1, 10000]");
+  trials_ = static_cast<std::uint32_t>(trials);
+  const int seed = optional_param(pnh_, "seed", static_cast<int>(setup_.machine.seed), "an integer");
+  poi_motion::require(seed >= 0, pnh_.resolveName("seed"), seed, "must be an integer >= 0");
+  seed_ = static_cast<std::uint64_t>(seed);
+  start_timeout_s_ = optional_param(pnh_, "start_timeout_s", start_timeout_s_, "a number of seconds");
+  poi_motion::require_in_range(pnh_.resolveName("start_timeout_s"), start_timeout_s_, 0.0, 1e6);
+  shutdown_when_done_ = optional_param(pnh_, "shutdown_when_done", shutdown_when_done_, "a bool");
+  wait_for_summary_ = optional_param(pnh_, "wait_for_summary_subscriber", wait_for_summary_, "a bool");
+  wait_for_recorder_ = optional_param(pnh_, "wait_for_recorder", wait_for_recorder_, "a bool");
+  min_summary_subscribers_ = optional_param(pnh_, "min_summary_subscribers", min_summary_subscribers_, "an integer");
+  poi_motion::require(min_summary_subscribers_ >= 1 && min_summary_subscribers_ <= 100,
+                      pnh_.resolveName("min_summary_subscribers"), min_summary_subscribers_,
+                      "must be an integer in [1, 100]");
+  ros::param::param("/use_sim_time", use_sim_time_, false);
   results_.reserve(trials_);
   const ros::TransportHints hints = ros::TransportHints().tcpNoDelay();
   if (use_sim_time_) clock_pub_ = nh_.advertise<rosgraph_msgs::Clock>("/clock", kQueue);
