@@ -2,7 +2,7 @@
 Header header
 uint64 tick
 float64 force_n                  # to hold over the next period [N]
-float64 predicted_poi_table_m    # estimate of the POI in table coordinates (C_v x) for the next ROI [m]
+float64 camera_roi_m             # world x the camera should centre its ROI on for a frame at the next tick [m]
 float64 z_hat_m                  # estimated die position [m]
 float64 r_m                      # die reference [m]
 uint64 measurements_received     # VisionMeasurement messages received so far

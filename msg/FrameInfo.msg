@@ -1,8 +1,5 @@
-# What the vision node needs to know about a camera frame; published right
-# before the sensor_msgs/Image with the same header stamp (capture time).
+# What the camera knows about a frame it took; published right before the
+# sensor_msgs/Image with the same header stamp.
 Header header            # stamp: capture time (middle of the exposure)
-uint64 capture_tick
-uint64 release_tick      # capture_tick + tau_v (+ jitter): when the measurement may be used
-int32 die                # 1-based die under the camera
-float64 die_nominal_m    # [m]
+uint64 capture_tick      # the control period the capture falls in
 float64 roi_center_m     # world x of the ROI centre [m] (the camera frame's origin)

@@ -9,3 +9,4 @@ float64 z_hat_m            # estimated die position [m]
 int32 mode                 # the seed's mode 1, 2 or 3
 float64 innovation_m       # last vision innovation [m]
 float64 nis                # its normalised innovation squared
+uint64 measurements_received  # VisionMeasurement messages received before this tick (all fused by it)

@@ -150,6 +150,18 @@ class Pipeline(unittest.TestCase):
         cls.live_last = rows[-1]
 
     @classmethod
+    def nominal(cls, die):
+        """The nominal offset -(die - 1) pitch of a 1-based die (the job's layout)."""
+        import yaml
+        with open(cls.scenario) as f:
+            doc = yaml.safe_load(f) or {}
+        dies = doc.get("dies") or {}
+        # As the scenario parser does: the default is the literal 220e-6 m, a
+        # file's value is read in um and scaled.
+        pitch_m = dies["pitch_um"] * 1e-6 if "pitch_um" in dies else 220e-6
+        return -(int(die) - 1) * pitch_m
+
+    @classmethod
     def tearDownClass(cls):
         cls.tmp.cleanup()
 
@@ -197,8 +209,10 @@ class Pipeline(unittest.TestCase):
             self.assertEqual(sorted(d), list(range(n)), what + ": not one message per tick 0..%d" % (n - 1))
         ticks = range(n)
         self.assertGreater(len(set(s["die"])), 1, "the scenario should have several dies")
-        self.assert_same_series("die", [enc[k].die for k in ticks], s["die"])
-        self.assert_same_series("z_encoder_die_m", [enc[k].position_m + enc[k].die_nominal_m for k in ticks],
+        # The encoder carries what it knows, the position; the die each tick
+        # belongs to is the controller's job (die i from tick (i-1) N), so the
+        # encoder's view of the die adds that die's nominal offset.
+        self.assert_same_series("z_encoder_die_m", [enc[k].position_m + self.nominal(s["die"][k]) for k in ticks],
                                 s["z_encoder_die_m"])
         self.assert_same_series("z_true_m (truth)", [truth[k].z_hat_m for k in ticks], s["z_true_m"])
         self.assert_same_series("z_hat_m (state_estimate)", [est[k].z_hat_m for k in ticks], s["z_hat_m"])
@@ -217,11 +231,17 @@ class Pipeline(unittest.TestCase):
         # times; the filter processed a frame at the same ticks, with the same
         # innovation and NIS (state_estimate carries the last frame's).
         h = s["t_s"][1]  # = 1 * h_encoder, the double poi_run multiplies by
+        # A measurement is fused at the first tick whose state estimate counts
+        # it as received (the controller fuses on arrival).
+        received = [est[k].measurements_received for k in ticks]
+        self.assertEqual(received, sorted(received), "measurements_received must not decrease")
+        self.assertEqual(received[-1], len(self.msgs["/vision/measurement"]))
         released = {}
-        for m in self.msgs["/vision/measurement"]:
-            self.assertEqual(m.status, m.STATUS_FOUND, "tick %d: localiser status %d" % (m.release_tick, m.status))
-            self.assertNotIn(m.release_tick, released, "two measurements released at tick %d" % m.release_tick)
-            released[m.release_tick] = m
+        for i, m in enumerate(self.msgs["/vision/measurement"]):
+            k = next(t for t in ticks if received[t] > i)
+            self.assertEqual(m.status, m.STATUS_FOUND, "tick %d: localiser status %d" % (k, m.status))
+            self.assertNotIn(k, released, "two measurements fused at tick %d" % k)
+            released[k] = m
         vision_ticks = np.flatnonzero(np.isfinite(s["vision_m"]))
         self.assertEqual(sorted(released), list(vision_ticks), "release ticks")
         self.assert_same_series("vision_m", [released[k].position_m for k in vision_ticks], s["vision_m"][vision_ticks])
@@ -292,7 +312,7 @@ class Pipeline(unittest.TestCase):
         above fails on it."""
         import rosbag
         corrupt = os.path.join(self.tmp.name, "nan.bag")
-        die2 = [m.tick for m in self.msgs["/encoder"] if m.die == 2]
+        die2 = [int(k) for k in np.flatnonzero(self.series["die"] == 2)]
         bad_tick = die2[len(die2) // 2]
         with rosbag.Bag(self.bag) as src, rosbag.Bag(corrupt, "w") as dst:
             for topic, m, t in src.read_messages(topics=["/encoder", "/command", "/state_estimate", "/truth",

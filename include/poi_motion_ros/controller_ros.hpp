@@ -18,14 +18,15 @@
 //             and the deadline misses (callback time > h_encoder) on the wall clock;
 //             ~diagnostics_period_s (double in [0, 1e6], default 0.1; 0 = none).
 //
-// Order of one tick k, as run_closed_loop (src/experiment/closed_loop.cpp) does it,
-// so a lock-step ROS run equals the single-process run bit for bit:
-//   first tick of a die: begin_die(die_nominal_m);
-//   push_vision() of every stored FOUND measurement with release_tick <= k,
-//   oldest capture first, as VisionSample{capture_tick * h, position_m - die_nominal_m};
-//   u = tick(encoder position); publish.
-// Lock-step contract with the simulator: before it publishes encoder k it waits
-// until vision/ack has counted every measurement with release_tick <= k.
+// The controller owns the job: the scenario's dies (their count, pitch and
+// iteration length; never their offsets), placed in order, one per
+// iteration counted on its own ticks (PoiController::start_job).  A
+// measurement is handed to the core on arrival (push_measurement, with its
+// capture time capture_tick * h) and fused at the next tick from its capture
+// time, relative to the die the controller was placing then; so a lock-step
+// ROS run equals the single-process run bit for bit.  Lock-step contract with
+// the simulator: before it publishes encoder k it waits until vision/ack has
+// counted every measurement the simulation released by tick k.
 // A gap in the encoder ticks is filled with encoder-less ticks (the estimator
 // predicts), so the filter's clock stays on the simulator's; an old or repeated
 // tick is ignored.  Both are counted and logged.
@@ -65,27 +66,19 @@ class ControllerRos {
   std::uint64_t ticks() const;
 
  private:
-  //! A FOUND measurement waiting for its release tick.
-  struct Pending {
-    std::uint64_t capture_tick = 0;   //!< k of the capture
-    std::uint64_t release_tick = 0;   //!< first tick that may use it
-    poi_motion::VisionSample sample;  //!< in table coordinates, capture time capture_tick * h [s]
-  };
-
   using Clock = std::chrono::steady_clock;
 
-  static constexpr std::size_t kPendingCapacity = 256;  //!< measurements in flight before the list reallocates
   static constexpr std::size_t kPeriodRing = 8192;      //!< wall-clock tick periods kept (~1 s at 8 kHz)
 
   ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_motion::Scenario& sc);
 
   void on_encoder(const poi_motion::EncoderSampleConstPtr& msg);
   void on_measurement(const poi_motion::VisionMeasurementConstPtr& msg);
-  //! Stores a FOUND, finite measurement; returns the received count to acknowledge.
+  //! Hands a FOUND, finite measurement to the core; returns the received count to acknowledge.
   std::uint64_t handle_measurement(const poi_motion::VisionMeasurement& m);
-  //! One encoder sample: gap filling, begin_die, step, outputs.
+  //! One encoder sample: gap filling, step, outputs.
   void handle_encoder(const poi_motion::EncoderSample& e, Clock::time_point arrival);
-  //! Fuses the released measurements and runs the core tick k; returns the force [N].
+  //! Runs the core tick k (the measurements received so far are fused); returns the force [N].
   double step(std::uint64_t k, double z_encoder_m);
   void publish_outputs(const poi_motion::EncoderSample& e, double u_n);
   void record_period(Clock::time_point arrival);
@@ -108,10 +101,8 @@ class ControllerRos {
   ros::Publisher diagnostics_pub_;     //!< /diagnostics
 
   mutable std::mutex mutex_;           //!< guards everything below
-  std::vector<Pending> pending_;       //!< by capture tick, oldest first; capacity kPendingCapacity
   std::uint64_t received_ = 0;         //!< VisionMeasurement messages received
   std::uint64_t next_tick_ = 0;        //!< tick the next encoder sample should carry
-  std::int32_t die_ = 0;               //!< 1-based die of the last begin_die (0: none yet)
   std::uint64_t encoder_gaps_ = 0;     //!< ticks run without their encoder sample
   std::uint64_t encoder_stale_ = 0;    //!< old or repeated encoder samples ignored
 

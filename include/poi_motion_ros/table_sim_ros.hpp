@@ -9,7 +9,11 @@
 //               encoder              poi_motion/EncoderSample one per tick
 //               camera/frame_info    poi_motion/FrameInfo    full machine: right before each frame
 //               camera/image         sensor_msgs/Image       full machine: mono8 ROI, frame_id "camera"
-//               vision/measurement   poi_motion/VisionMeasurement synthetic machine (the vision node's topic)
+//               vision/measurement   poi_motion/VisionMeasurement synthetic machine (the vision node's
+//                                    topic), published at the frame's release tick
+//               sim/vision_release   std_msgs/UInt64         full machine: the capture tick of a frame the
+//                                    vision node may now report (the modelled processing delay,
+//                                    tau_vision plus jitter, is the simulation's; lock-step only)
 //               trial_summary        poi_motion/TrialSummary at the end of each die (latched)
 //               truth                poi_motion/StateEstimate true state per tick (only when subscribed)
 //               applied_force        poi_motion/AppliedForce the force applied per tick and the command
@@ -27,12 +31,15 @@
 //                                    runs on the encoder); a restarted vision node is picked up again
 //
 // Lock-step protocol, per tick k (the order of run_closed_loop):
-//   1. begin_tick(k); z_true(k) = die position; capture(predicted, frame) with
-//      `predicted` = ForceCommand(k-1).predicted_poi_table_m (0 at k = 0, the
-//      filter's initial state); a frame is published (FrameInfo + Image, or
-//      the synthetic VisionMeasurement) and numbered n = 1, 2, ... in publish order.
+//   1. begin_tick(k); z_true(k) = die position; capture(roi, frame) with
+//      `roi` = ForceCommand(k-1).camera_roi_m (where the controller wants the
+//      camera; 0 at k = 0); a frame (FrameInfo + Image) is published, or the
+//      synthetic measurement is held, numbered n = 1, 2, ... in capture order.
+//      Every frame whose release tick (capture + tau_v + jitter) is k is
+//      released: the synthetic measurement is published, the vision node is
+//      told with sim/vision_release.
 //   2. The encoder of tick k is held until the controller has received every
-//      measurement numbered up to the highest n whose release_tick <= k:
+//      measurement numbered up to the highest n released by tick k:
 //      acked = max(vision/ack, ForceCommand.measurements_received) >= that n.
 //      Measurements travel FIFO, so this is exact with jitter too.  A wall
 //      timer (ack_timeout_s) ends a wait that does not complete: the missing
@@ -154,8 +161,10 @@ class TableSimRos {
     kDone,
   };
   struct InFlight {
-    std::uint64_t seq;          //!< 1-based publish order
+    std::uint64_t seq;          //!< 1-based capture order of the published frames
     std::int64_t release_tick;  //!< when the controller must have it
+    std::int64_t capture_tick;  //!< its capture
+    poi_motion::VisionMeasurement::Ptr synthetic;  //!< synthetic machine: the measurement to publish then
   };
 
   static TableSimOptions read_options(const ros::NodeHandle& pnh);
@@ -196,7 +205,7 @@ class TableSimRos {
   void wall_tick(double lateness_s);  //!< wall-clock mode: ends the tick in flight, starts the next
   void note_acked(std::uint64_t count);
   void finish();
-  void publish_frame(const poi_motion::Capture& cap, const ros::Time& stamp);
+  poi_motion::VisionMeasurement::Ptr publish_frame(const poi_motion::Capture& cap, const ros::Time& stamp);
   void publish_tf(const poi_motion::Capture* cap, const ros::Time& stamp);
   void publish_truth(const ros::Time& stamp);
   void log_table() const;
@@ -219,7 +228,7 @@ class TableSimRos {
   cv::Mat frame_;
   Phase phase_ = Phase::kWaitingForPeers;
   std::int64_t k_ = -1;                  //!< tick in flight
-  double predicted_poi_table_m_ = 0.0;   //!< ForceCommand(k-1).predicted_poi_table_m
+  double camera_roi_m_ = 0.0;            //!< ForceCommand(k-1).camera_roi_m
   std::vector<double> z_true_, z_hat_;   //!< this die, per tick [m]
   std::uint64_t frames_this_die_ = 0;
   std::vector<InFlight> in_flight_;      //!< published, release tick not reached
@@ -242,7 +251,7 @@ class TableSimRos {
 
   // ROS handles, declared last so they go first (no callback outlives the state).
   ros::Publisher clock_pub_, encoder_pub_, frame_info_pub_, measurement_pub_, summary_pub_, truth_pub_;
-  ros::Publisher applied_pub_, diagnostics_pub_;
+  ros::Publisher applied_pub_, diagnostics_pub_, release_pub_;
   std::unique_ptr<image_transport::ImageTransport> it_;
   image_transport::Publisher image_pub_;
   std::unique_ptr<tf2_ros::TransformBroadcaster> tf_broadcaster_;

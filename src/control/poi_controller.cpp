@@ -60,12 +60,74 @@ PoiController::PoiController(const PoiControllerParams& params)
   }
 }
 
+void PoiController::start_job(const std::vector<double>& die_nominal_m) {
+  require(!die_nominal_m.empty(), "job.dies (length)", 0.0, "must list at least one die");
+  for (std::size_t i = 0; i < die_nominal_m.size(); ++i) {
+    require_finite("job.dies[" + std::to_string(i) + "].nominal_m", die_nominal_m[i]);
+  }
+  job_ = die_nominal_m;
+  job_next_ = 0;
+  job_active_ = true;
+  job_begin_pending_ = true;
+  job_done_ = false;
+}
+
+void PoiController::push_measurement(double capture_time_s, double die_position_m) {
+  if (inbox_size_ >= kInbox) {
+    ++inbox_dropped_;
+    return;
+  }
+  inbox_[static_cast<std::size_t>(inbox_size_++)] = Inbox{capture_time_s, die_position_m, true};
+}
+
 void PoiController::push_vision(const VisionSample& s) {
+  if (inbox_size_ >= kInbox) {
+    ++inbox_dropped_;
+    return;
+  }
+  inbox_[static_cast<std::size_t>(inbox_size_++)] = Inbox{s.capture_time_s, s.position_m, false};
+}
+
+double PoiController::die_nominal_at(std::int64_t k) const {
+  if (!job_active_ || job_next_ == 0) return d_nom_;
+  const std::int64_t n = p_.ticks_per_iteration();
+  const std::int64_t j = k < job_start_tick_ ? 0 : (k - job_start_tick_) / n;
+  return job_[static_cast<std::size_t>(std::min<std::int64_t>(j, static_cast<std::int64_t>(job_next_) - 1))];
+}
+
+void PoiController::record_vision(const VisionSample& s) {
   kf_.push_vision(s);
   if (p_.ilc.error_source == IlcErrorSource::kSmoothed && record_.vision.size() < record_.vision.capacity()) {
     // On the iteration's own clock (tick 0 at its first tick).
     record_.vision.push_back({s.capture_time_s - static_cast<double>(die_start_tick_) * p_.h_s, s.position_m});
   }
+}
+
+void PoiController::flush_inbox() {
+  for (int i = 0; i < inbox_size_; ++i) {
+    const Inbox& in = inbox_[static_cast<std::size_t>(i)];
+    VisionSample s{in.capture_time_s, in.position_m};
+    if (in.world) {
+      // Relative to the die placed at the capture time (a NaN time gives a
+      // NaN sample, which the estimator refuses and counts).
+      const double t = in.capture_time_s / p_.h_s;
+      s.position_m = std::isfinite(t) ? in.position_m - die_nominal_at(std::llround(t)) : in.position_m;
+    }
+    record_vision(s);
+  }
+  inbox_size_ = 0;
+}
+
+double PoiController::roi_request_m() const {
+  double d = d_nom_;
+  if (job_active_) {
+    if (job_begin_pending_) {
+      d = job_.front();
+    } else if (iter_k_ >= p_.ticks_per_iteration() && job_next_ < job_.size()) {
+      d = job_[job_next_];
+    }
+  }
+  return kf_.poi_position_m() + d;
 }
 
 std::vector<double> PoiController::smoothed_error() const {
@@ -104,6 +166,20 @@ void PoiController::begin_die(double d_nom_m) {
 }
 
 double PoiController::tick(double z_encoder_m) {
+  if (job_active_) {
+    if (job_begin_pending_) {
+      job_begin_pending_ = false;
+      job_start_tick_ = ticks_;
+      begin_die(job_[job_next_++]);
+    } else if (iter_k_ >= p_.ticks_per_iteration()) {
+      if (job_next_ < job_.size()) {
+        begin_die(job_[job_next_++]);
+      } else {
+        job_done_ = true;
+      }
+    }
+  }
+  flush_inbox();
   kf_.tick(u_, z_encoder_m);
   const double b = kf_.poi_offset_m();
   z_hat_ = kf_.poi_position_m() + d_nom_;

@@ -29,13 +29,16 @@ RunResult run_closed_loop(const Scenario& sc, const RunOptions& opt) {
   const int n_dies = static_cast<int>(sc.offsets_m.size());
   SimulatedMachine machine(sc, opt.seed);
   PoiController ctl(sc.controller_params());
+  // The controller owns the job: the dies in order, each by its nominal
+  // offset; it moves on to the next die every iteration by itself.
+  ctl.start_job(sc.die_nominals_m());
   std::unique_ptr<DieLocalizer> localizer;
   if (sc.machine == Machine::kFull) localizer = std::make_unique<DieLocalizer>(sc.localizer);
   cv::Mat frame;
   struct Pending {
     std::int64_t release;
-    VisionSample sample;
-    double position_die_m;
+    double capture_time_s;
+    double position_die_m;  //!< the die's measured world x
   };
   std::vector<Pending> pending;
   pending.reserve(64);
@@ -51,15 +54,11 @@ RunResult run_closed_loop(const Scenario& sc, const RunOptions& opt) {
     const int kk = static_cast<int>(k % N);
     const double t = machine.time_s();
     const double d_nom = machine.d_nom_m();
-    if (kk == 0) {
-      ctl.begin_die(d_nom);
-      res.theta.push_back(ctl.ilc().theta());
-      fused_at_start = ctl.estimator().diagnostics().frames_fused;
-    }
+    if (kk == 0) fused_at_start = ctl.estimator().diagnostics().frames_fused;
     const double z = machine.die_position_m(die, t);
 
     double vision_now = kNaN, vision_capture = kNaN;
-    const Capture cap = machine.capture(ctl.estimator().poi_position_m(), frame);
+    const Capture cap = machine.capture(ctl.roi_request_m(), frame);
     if (cap.captured) {
       double meas = cap.synthetic_m;
       if (localizer) {
@@ -69,13 +68,13 @@ RunResult run_closed_loop(const Scenario& sc, const RunOptions& opt) {
         ++res.vision_status[static_cast<std::size_t>(dm.status)];
         meas = dm.status == DieStatus::kFound ? cap.roi_center_m + dm.x_m : kNaN;
       }
-      if (std::isfinite(meas)) pending.push_back({cap.release_tick, VisionSample{t, meas - d_nom}, meas});
+      if (std::isfinite(meas)) pending.push_back({cap.release_tick, t, meas});
     }
     for (auto it = pending.begin(); it != pending.end();) {
       if (it->release <= k) {
-        ctl.push_vision(it->sample);
+        ctl.push_measurement(it->capture_time_s, it->position_die_m);
         vision_now = it->position_die_m;
-        vision_capture = it->sample.capture_time_s;
+        vision_capture = it->capture_time_s;
         it = pending.erase(it);
       } else {
         ++it;
@@ -88,6 +87,7 @@ RunResult run_closed_loop(const Scenario& sc, const RunOptions& opt) {
     auto t0 = Clock::now();
     const double u = ctl.tick(z_e);
     res.timing.controller_s += seconds_since(t0);
+    if (kk == 0) res.theta.push_back(ctl.ilc().theta());  // the feedforward of this die's iteration
     z_true[static_cast<std::size_t>(kk)] = z;
     z_hat[static_cast<std::size_t>(kk)] = ctl.z_hat_m();
 

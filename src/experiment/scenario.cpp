@@ -45,6 +45,12 @@ PoiControllerParams Scenario::controller_params() const {
   return p;
 }
 
+std::vector<double> Scenario::die_nominals_m() const {
+  std::vector<double> d(offsets_m.size());
+  for (std::size_t i = 0; i < d.size(); ++i) d[i] = -static_cast<int>(i) * pitch_m;
+  return d;
+}
+
 void Scenario::validate() const {
   require(!offsets_m.empty(), "dies.offsets_um (length)", 0.0, "must list at least one die");
   require_positive("dies.pitch_um", pitch_m);

@@ -60,7 +60,7 @@ double SimulatedMachine::accelerometer() {
   return poi_acceleration_m_per_s2() + (sigma > 0.0 ? sigma * rng_acc_.normal() : 0.0);
 }
 
-Capture SimulatedMachine::capture(double predicted_poi_table_m, cv::Mat& frame) {
+Capture SimulatedMachine::capture(double roi_request_m, cv::Mat& frame) {
   Capture c;
   if (k_ % hv_ != 0) return c;
   const double h = sc_.h_encoder_s;
@@ -82,11 +82,12 @@ Capture SimulatedMachine::capture(double predicted_poi_table_m, cv::Mat& frame) 
     if (u_out < sc_.outlier_probability) c.synthetic_m += (u_sign < 0.5 ? -1.0 : 1.0) * sc_.pitch_m;
     return c;
   }
-  // The ROI (a whole-pixel window of the sensor) is placed on the die's
-  // predicted position, so the die nearest its centre is the die under the
-  // camera and its neighbours sit 63 px to either side.
+  // The ROI (a whole-pixel window of the sensor) is placed where the
+  // controller asked (its estimate of the die it is placing), so the die
+  // nearest its centre is the die under the camera and its neighbours sit
+  // 63 px to either side.
   const double p = sc_.camera.pixel_m;
-  c.roi_center_m = p * std::round((predicted_poi_table_m + c.d_nom_m) / p);
+  c.roi_center_m = p * std::round(roi_request_m / p);
   const double half_blur = 0.5 * sc_.camera.exposure_s * poi_velocity_m_per_s();
   const int n_dies = static_cast<int>(sc_.offsets_m.size());
   scene_.clear();

@@ -31,11 +31,11 @@ ControllerRos::ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh)
 
 ControllerRos::ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_motion::Scenario& sc)
     : nh_(nh), pnh_(pnh), ctl_(sc.controller_params()), h_encoder_s_(sc.h_encoder_s) {
+  ctl_.start_job(sc.die_nominals_m());  // the scenario's dies, in order
   wall_clock_ = optional_param(pnh_, "wall_clock", false, "a bool");
   const double diag_period_s = optional_param(pnh_, "diagnostics_period_s", 0.1, "a number of seconds", 0.0, 1e6);
   const long long diag_ticks = diag_period_s > 0.0 ? std::max(1LL, std::llround(diag_period_s / h_encoder_s_)) : 0;
   diagnostics_ticks_ = static_cast<std::uint64_t>(diag_ticks);
-  pending_.reserve(kPendingCapacity);
   if (wall_clock_) {
     periods_s_.assign(kPeriodRing, 0.0);
     periods_scratch_s_.reserve(kPeriodRing);
@@ -98,24 +98,10 @@ void ControllerRos::on_encoder(const poi_motion::EncoderSampleConstPtr& msg) {
 
 std::uint64_t ControllerRos::handle_measurement(const poi_motion::VisionMeasurement& m) {
   ++received_;
-  if (m.status != poi_motion::VisionMeasurement::STATUS_FOUND || !std::isfinite(m.position_m) ||
-      !std::isfinite(m.die_nominal_m)) {
-    return received_;
-  }
-  Pending p;
-  p.capture_tick = m.capture_tick;
-  p.release_tick = m.release_tick;
-  // Exactly run_closed_loop's t = k * h and meas - d_nom.
-  p.sample.capture_time_s = static_cast<double>(m.capture_tick) * h_encoder_s_;
-  p.sample.position_m = m.position_m - m.die_nominal_m;
-  // Kept in capture order (the order run_closed_loop stores them in), also if
-  // the vision node publishes out of order; equal ticks keep their arrival order.
-  const auto at = std::upper_bound(pending_.begin(), pending_.end(), p.capture_tick,
-                                   [](std::uint64_t k, const Pending& q) { return k < q.capture_tick; });
-  if (pending_.size() == pending_.capacity()) {
-    ROS_WARN_THROTTLE(1.0, "controller: %zu measurements in flight; the pending list grows", pending_.size());
-  }
-  pending_.insert(at, p);
+  if (m.status != poi_motion::VisionMeasurement::STATUS_FOUND || !std::isfinite(m.position_m)) return received_;
+  // Exactly run_closed_loop's capture time t = k * h; the core takes the die
+  // the controller was placing at that tick.
+  ctl_.push_measurement(static_cast<double>(m.capture_tick) * h_encoder_s_, m.position_m);
   return received_;
 }
 
@@ -136,28 +122,12 @@ void ControllerRos::handle_encoder(const poi_motion::EncoderSample& e, Clock::ti
       ++encoder_gaps_;
     }
   }
-  // run_closed_loop: begin_die(d_nom) at the first tick of every iteration,
-  // before the frames of that tick are fused.
-  if (e.first_tick_of_die || e.die != die_) {
-    ctl_.begin_die(e.die_nominal_m);
-    die_ = e.die;
-  }
   const double u = step(e.tick, e.position_m);
   publish_outputs(e, u);
   if (diagnostics_ticks_ > 0 && e.tick + 1 - window_start_tick_ >= diagnostics_ticks_) publish_diagnostics(e.tick);
 }
 
 double ControllerRos::step(std::uint64_t k, double z_encoder_m) {
-  // Release in order, keep the rest in order: no allocation.
-  std::size_t keep = 0;
-  for (std::size_t i = 0; i < pending_.size(); ++i) {
-    if (pending_[i].release_tick <= k) {
-      ctl_.push_vision(pending_[i].sample);
-    } else {
-      pending_[keep++] = pending_[i];
-    }
-  }
-  pending_.resize(keep);
   const double u = ctl_.tick(z_encoder_m);
   next_tick_ = k + 1;
   return u;
@@ -171,7 +141,7 @@ void ControllerRos::publish_outputs(const poi_motion::EncoderSample& e, double u
   cmd->header.frame_id = "table";
   cmd->tick = e.tick;
   cmd->force_n = u_n;
-  cmd->predicted_poi_table_m = kf.poi_position_m();
+  cmd->camera_roi_m = ctl_.roi_request_m();
   cmd->z_hat_m = ctl_.z_hat_m();
   cmd->r_m = ctl_.r_m();
   cmd->measurements_received = received_;
@@ -192,6 +162,7 @@ void ControllerRos::publish_outputs(const poi_motion::EncoderSample& e, double u
   st->mode = kf.diagnostics().mode;
   st->innovation_m = kf.last_vision_outcome().innovation_m;
   st->nis = kf.last_vision_outcome().nis;
+  st->measurements_received = received_;
   state_pub_.publish(st);
 }
 

@@ -88,6 +88,8 @@ double worst_of(double a, double b) {
 struct Recording {
   std::vector<poi_motion::EncoderSample> encoder;
   std::vector<double> force_n, z_hat_m, z_true_m, offset_true_m;
+  //! Per tick: the measurements the controller had received before it (state_estimate).
+  std::vector<std::uint64_t> received;
   std::vector<poi_motion::VisionMeasurement> vision;  //!< in arrival order
   bool has_truth = false, has_estimates = false, has_camera = false;
 };
@@ -97,6 +99,7 @@ Recording read_run(const std::string& path) {
   Recording r;
   std::map<std::uint64_t, poi_motion::EncoderSample> enc;
   std::map<std::uint64_t, double> force, zh, zt, bt;
+  std::map<std::uint64_t, std::uint64_t> recv;
   for (const rosbag::MessageInstance& m : rosbag::View(bag)) {
     const std::string& t = m.getTopic();
     if (t == "/encoder") {
@@ -107,7 +110,10 @@ Recording read_run(const std::string& path) {
       if (c) force[c->tick] = c->force_n;
     } else if (t == "/state_estimate") {
       const auto s = m.instantiate<poi_motion::StateEstimate>();
-      if (s) zh[s->tick] = s->z_hat_m;
+      if (s) {
+        zh[s->tick] = s->z_hat_m;
+        recv[s->tick] = s->measurements_received;
+      }
     } else if (t == "/truth") {
       const auto s = m.instantiate<poi_motion::StateEstimate>();
       if (s) {
@@ -135,6 +141,12 @@ Recording read_run(const std::string& path) {
   for (const auto& [k, e] : enc) r.encoder[k] = e;
   for (const auto& [k, f] : force) if (k < n) r.force_n[k] = f;
   for (const auto& [k, z] : zh) if (k < n) r.z_hat_m[k] = z;
+  if (recv.size() != n) {
+    throw std::runtime_error(path + ": /state_estimate has " + std::to_string(recv.size()) + " messages for " +
+                             std::to_string(n) + " ticks: the replay needs to know when each measurement arrived");
+  }
+  r.received.resize(n);
+  for (const auto& [k, c] : recv) if (k < n) r.received[k] = c;
   for (const auto& [k, z] : zt) if (k < n) r.z_true_m[k] = z;
   for (const auto& [k, b] : bt) if (k < n) r.offset_true_m[k] = b;
   r.has_truth = zt.size() == n;
@@ -161,22 +173,15 @@ struct ReplayResult {
 ReplayResult replay(const Scenario& sc, const Recording& rec) {
   MultiRateKalmanFilter kf(sc.estimator);
   const double h = sc.h_encoder_s;
-  // The controller fuses a measurement at its release tick (lock-step: it has
-  // arrived by then), those of one tick in capture order, equal captures in
-  // arrival order.
-  struct Pending {
-    std::uint64_t release, capture;
-    VisionSample s;
+  // The controller's own job schedule: die i from tick i N, at its nominal
+  // offset; a measurement is fused at the first tick whose state estimate
+  // counts it as received, relative to the die placed at its capture tick.
+  const std::int64_t N = sc.ticks_per_iteration();
+  const std::vector<double> nominal = sc.die_nominals_m();
+  auto d_nom_at = [&](std::int64_t k) {
+    const std::int64_t i = std::min<std::int64_t>(k / N, static_cast<std::int64_t>(nominal.size()) - 1);
+    return nominal[static_cast<std::size_t>(std::max<std::int64_t>(i, 0))];
   };
-  std::vector<Pending> queue;
-  for (const poi_motion::VisionMeasurement& m : rec.vision) {
-    if (m.status != poi_motion::VisionMeasurement::STATUS_FOUND || !std::isfinite(m.position_m)) continue;
-    queue.push_back({m.release_tick, m.capture_tick,
-                     VisionSample{static_cast<double>(m.capture_tick) * h, m.position_m - m.die_nominal_m}});
-  }
-  std::stable_sort(queue.begin(), queue.end(), [](const Pending& a, const Pending& b) {
-    return a.release != b.release ? a.release < b.release : a.capture < b.capture;
-  });
   std::size_t next = 0;
   ReplayResult out;
   const std::size_t n = rec.encoder.size();
@@ -184,17 +189,19 @@ ReplayResult replay(const Scenario& sc, const Recording& rec) {
   std::vector<double> nu;  // normalised innovations
   double nis_sum = 0.0;
   std::size_t outside = 0;
-  int die = 0;
   double u_prev = 0.0;
   std::vector<double> abs_err;
   std::uint64_t processed = 0;
   for (std::size_t k = 0; k < n; ++k) {
     const poi_motion::EncoderSample& e = rec.encoder[k];
-    if (e.first_tick_of_die || e.die != die) {
-      if (die != 0) kf.start_new_die();
-      die = e.die;
+    const std::int64_t kk = static_cast<std::int64_t>(k);
+    if (kk > 0 && kk % N == 0 && kk / N < static_cast<std::int64_t>(nominal.size())) kf.start_new_die();
+    for (; next < rec.vision.size() && next < rec.received[k]; ++next) {
+      const poi_motion::VisionMeasurement& m = rec.vision[next];
+      if (m.status != poi_motion::VisionMeasurement::STATUS_FOUND || !std::isfinite(m.position_m)) continue;
+      const std::int64_t c = static_cast<std::int64_t>(m.capture_tick);
+      kf.push_vision(VisionSample{static_cast<double>(m.capture_tick) * h, m.position_m - d_nom_at(c)});
     }
-    while (next < queue.size() && queue[next].release <= k) kf.push_vision(queue[next++].s);
     kf.tick(u_prev, e.position_m);
     const EstimatorDiagnostics& d = kf.diagnostics();
     if (d.frames_fused + d.frames_gated != processed) {
@@ -209,10 +216,10 @@ ReplayResult replay(const Scenario& sc, const Recording& rec) {
         if (!(o.nis >= 0.000982 && o.nis <= 5.024)) ++outside;
       }
     }
-    out.z_hat_m[k] = kf.poi_position_m() + e.die_nominal_m;
+    out.z_hat_m[k] = kf.poi_position_m() + d_nom_at(kk);
     u_prev = rec.force_n[k];
     if (rec.has_truth) abs_err.push_back(std::fabs(rec.z_true_m[k] - out.z_hat_m[k]));
-    const bool last_of_die = k + 1 == n || rec.encoder[k + 1].first_tick_of_die || rec.encoder[k + 1].die != e.die;
+    const bool last_of_die = k + 1 == n || (kk + 1) % N == 0;
     if (last_of_die && rec.has_truth) {
       double s = 0.0;
       for (double a : abs_err) s += a;

@@ -130,6 +130,7 @@ TableSimRos::TableSimRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh
   encoder_pub_ = nh_.advertise<poi_motion::EncoderSample>("encoder", kQueue);
   if (full_) {
     frame_info_pub_ = nh_.advertise<poi_motion::FrameInfo>("camera/frame_info", kQueue);
+    release_pub_ = nh_.advertise<std_msgs::UInt64>("sim/vision_release", kQueue);
     it_ = std::make_unique<image_transport::ImageTransport>(nh_);
     image_pub_ = it_->advertise("camera/image", kQueue);
     // Only to see whether a vision node is up (it publishes vision/measurement):
@@ -141,7 +142,9 @@ TableSimRos::TableSimRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh
   // Latched: a reporter that connects late still gets the final (last = true) summary.
   summary_pub_ = nh_.advertise<poi_motion::TrialSummary>("trial_summary", kQueue, /*latch=*/true);
   truth_pub_ = nh_.advertise<poi_motion::StateEstimate>("truth", kQueue);
-  applied_pub_ = nh_.advertise<poi_motion::AppliedForce>("applied_force", kQueue);
+  // Wall clock does not wait for the recorder: a queue of 8 s at 8 kHz, so a
+  // recorder that falls behind on a loaded machine loses none of them.
+  applied_pub_ = nh_.advertise<poi_motion::AppliedForce>("applied_force", 65536);
   diagnostics_pub_ = nh_.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
   tf_broadcaster_ = std::make_unique<tf2_ros::TransformBroadcaster>();
   command_sub_ = nh_.subscribe("command", kQueue, &TableSimRos::on_command, this, hints);
@@ -277,6 +280,8 @@ TableSimRos::Peers TableSimRos::peers() const {
                         "a subscriber of camera/frame_info (the vision node)") && measurements;
     measurements = need(vision_watch_sub_.getNumPublishers() > 0,
                         "a publisher of vision/measurement (the vision node)") && measurements;
+    measurements = need(release_pub_.getNumSubscribers() > 0,
+                        "a subscriber of sim/vision_release (the vision node)") && measurements;
   } else {
     measurements = need(measurement_pub_.getNumSubscribers() > 0,
                         "a subscriber of vision/measurement (the controller)");
@@ -349,7 +354,7 @@ void TableSimRos::begin_tick(std::int64_t k) {
   if (kk == 0) frames_this_die_ = 0;
   z_true_[kk] = m.die_position_m(m.die(), m.time_s());
   const ros::Time stamp = tick_stamp(k);
-  const poi_motion::Capture cap = m.capture(predicted_poi_table_m_, frame_);
+  const poi_motion::Capture cap = m.capture(camera_roi_m_, frame_);
   if (cap.captured) {
     ++frames_this_die_;
     // A frame nobody would localise is not published (nor waited for): the
@@ -358,8 +363,8 @@ void TableSimRos::begin_tick(std::int64_t k) {
     // count of measurements stays comparable when a vision node comes back.
     const bool vision_up = !full_ || vision_watch_sub_.getNumPublishers() > 0;
     if (vision_up) {
-      publish_frame(cap, stamp);
-      in_flight_.push_back({++stats_.measurements_published, cap.release_tick});
+      in_flight_.push_back({++stats_.measurements_published, cap.release_tick, cap.capture_tick,
+                            publish_frame(cap, stamp)});
     } else {
       ++stats_.frames_without_vision;
     }
@@ -370,11 +375,19 @@ void TableSimRos::begin_tick(std::int64_t k) {
       vision_was_up_ = vision_up;
     }
   }
-  // Released by now: the controller must hold everything up to the latest of
-  // them (measurements travel in publish order).
+  // Released by now, in capture order: the synthetic measurement goes out, the
+  // vision node is told to report the frame; the controller must hold
+  // everything up to the latest of them (measurements travel in order).
   for (auto it = in_flight_.begin(); it != in_flight_.end();) {
     if (it->release_tick <= k) {
       required_acks_ = std::max(required_acks_, it->seq);
+      if (it->synthetic) {
+        measurement_pub_.publish(it->synthetic);
+      } else {
+        auto r = boost::make_shared<std_msgs::UInt64>();
+        r->data = static_cast<std::uint64_t>(it->capture_tick);
+        release_pub_.publish(r);
+      }
       it = in_flight_.erase(it);
     } else {
       ++it;
@@ -434,9 +447,6 @@ void TableSimRos::publish_encoder(const ros::Time& clock) {
   // The accelerometer has a random stream of its own, which run_closed_loop
   // draws only when it records a series (poi_run --json does not): off by default.
   e->accel_poi_m_per_s2 = opt_.publish_accelerometer ? m.accelerometer() : kNaN;
-  e->die = m.die() + 1;
-  e->die_nominal_m = m.d_nom_m();
-  e->first_tick_of_die = m.first_tick_of_die();
   encoder_pub_.publish(e);
 }
 
@@ -486,7 +496,7 @@ void TableSimRos::handle_command(const poi_motion::ForceCommand& cmd) {
     try_advance();  // its measurements_received may be the ack we wait for
     return;
   }
-  predicted_poi_table_m_ = cmd.predicted_poi_table_m;
+  camera_roi_m_ = cmd.camera_roi_m;
   if (end_tick(cmd.force_n, cmd.z_hat_m, true, cmd.tick)) {
     finish();
     return;
@@ -503,7 +513,7 @@ void TableSimRos::wall_tick(double lateness_s) {
   if (have_command_) {
     force_n = last_command_.force_n;
     z_hat_m = last_command_.z_hat_m;
-    predicted_poi_table_m_ = last_command_.predicted_poi_table_m;
+    camera_roi_m_ = last_command_.camera_roi_m;
   }
   if (!have_command_ || static_cast<std::int64_t>(last_command_.tick) != k_) ++stats_.missed_commands;
   if (end_tick(force_n, z_hat_m, have_command_, have_command_ ? last_command_.tick : 0)) {
@@ -615,36 +625,30 @@ void TableSimRos::finish() {
 // ---------------------------------------------------------------------------
 // Output.
 
-void TableSimRos::publish_frame(const poi_motion::Capture& cap, const ros::Time& stamp) {
+poi_motion::VisionMeasurement::Ptr TableSimRos::publish_frame(const poi_motion::Capture& cap,
+                                                              const ros::Time& stamp) {
   if (full_) {
     auto info = boost::make_shared<poi_motion::FrameInfo>();
     info->header.stamp = stamp;
     info->header.frame_id = kCameraFrame;
     info->capture_tick = static_cast<std::uint64_t>(cap.capture_tick);
-    info->release_tick = static_cast<std::uint64_t>(cap.release_tick);
-    info->die = cap.die + 1;
-    info->die_nominal_m = cap.d_nom_m;
     info->roi_center_m = cap.roi_center_m;
     frame_info_pub_.publish(info);
     std_msgs::Header h;
     h.stamp = stamp;
     h.frame_id = kCameraFrame;
     image_pub_.publish(cv_bridge::CvImage(h, sensor_msgs::image_encodings::MONO8, frame_).toImageMsg());
-    return;
+    return nullptr;
   }
   auto d = boost::make_shared<poi_motion::VisionMeasurement>();
   d->header.stamp = stamp;
   d->header.frame_id = kCameraFrame;
-  d->release_stamp = tick_stamp(cap.release_tick);
   d->capture_tick = static_cast<std::uint64_t>(cap.capture_tick);
-  d->release_tick = static_cast<std::uint64_t>(cap.release_tick);
-  d->die = cap.die + 1;
-  d->die_nominal_m = cap.d_nom_m;
   d->position_m = cap.synthetic_m;
   d->x_camera_m = cap.synthetic_m - cap.roi_center_m;  // the synthetic camera frame is the world frame
   d->status = poi_motion::VisionMeasurement::STATUS_FOUND;
   d->confidence = 1.0;
-  measurement_pub_.publish(d);
+  return d;  // published at its release tick
 }
 
 void TableSimRos::publish_tf(const poi_motion::Capture* cap, const ros::Time& stamp) {

@@ -55,6 +55,9 @@ VisionRos::VisionRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_motion::
   // Lock-step: every message is waited for, so Nagle's algorithm would only add delay.
   const ros::TransportHints hints = ros::TransportHints().tcpNoDelay();
   info_sub_ = nh_.subscribe("camera/frame_info", 100, &VisionRos::on_frame_info, this, hints);
+  if (delay_mode_ == DelayMode::kSim) {
+    release_sub_ = nh_.subscribe("sim/vision_release", 1000, &VisionRos::on_release, this, hints);
+  }
   image_sub_ = it_.subscribe("camera/image", 100, &VisionRos::on_image, this,
                              image_transport::TransportHints("raw", hints, pnh_));
   // vision/measurement is advertised once both camera topics are connected:
@@ -142,29 +145,16 @@ void VisionRos::process(const sensor_msgs::ImageConstPtr& image, const poi_motio
   }
   const double processing_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
+  (void)arrival;
   auto out = boost::make_shared<Msg>();
   out->header.stamp = info.header.stamp;
   out->header.frame_id = "camera";
   out->capture_tick = info.capture_tick;
-  if (delay_mode_ == DelayMode::kSim) {
-    out->release_tick = info.release_tick;
-    out->release_stamp.fromSec(static_cast<double>(info.release_tick) * h_encoder_s_);
-  } else {
-    out->release_stamp = arrival + ros::Duration(processing_s);
-    const double k = std::ceil(out->release_stamp.toSec() / h_encoder_s_ - 1e-6);
-    out->release_tick = std::max<std::uint64_t>(info.capture_tick, k > 0.0 ? static_cast<std::uint64_t>(k) : 0);
-  }
-  out->die = info.die;
-  out->die_nominal_m = info.die_nominal_m;
   out->x_camera_m = m.x_m;
   out->position_m = info.roi_center_m + m.x_m;
   out->status = static_cast<std::uint8_t>(m.status);
   out->confidence = m.confidence;
-  if (measurement_pub_) {
-    measurement_pub_.publish(out);
-  } else {
-    ++unmatched_;  // before vision/measurement is up nobody waits for it
-  }
+  deliver(out);
 
   ++processed_;
   ++status_counts_[static_cast<std::size_t>(m.status) < kStatusCount ? static_cast<std::size_t>(m.status) : 0];
@@ -173,6 +163,45 @@ void VisionRos::process(const sensor_msgs::ImageConstPtr& image, const poi_motio
     latency_s_.push_back(processing_s);
     if (latency_s_.size() >= static_cast<std::size_t>(diagnostics_every_frames_)) publish_diagnostics();
   }
+}
+
+void VisionRos::deliver(const poi_motion::VisionMeasurement::Ptr& out) {
+  if (!measurement_pub_) {
+    ++unmatched_;  // before vision/measurement is up nobody waits for it
+    return;
+  }
+  if (delay_mode_ == DelayMode::kSim) {
+    const auto early = released_early_.find(out->capture_tick);
+    if (early == released_early_.end()) {
+      if (finished_.size() >= kMaxWaiting) {
+        ++unmatched_;
+        ROS_WARN_THROTTLE(1.0, "vision: %zu measurements wait for their release; the oldest is dropped",
+                          finished_.size());
+        finished_.erase(finished_.begin());
+      }
+      finished_[out->capture_tick] = out;
+      return;
+    }
+    released_early_.erase(early);
+  }
+  measurement_pub_.publish(out);
+}
+
+void VisionRos::on_release(const std_msgs::UInt64ConstPtr& msg) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  const auto it = finished_.find(msg->data);
+  if (it != finished_.end()) {
+    measurement_pub_.publish(it->second);
+    finished_.erase(it);
+    return;
+  }
+  // Not done yet (its image may still be on the way), or a frame from before
+  // this node started: remembered for a while, counted if it never comes.
+  if (released_early_.size() >= kMaxWaiting) {
+    ++releases_unknown_;
+    released_early_.erase(released_early_.begin());
+  }
+  released_early_[msg->data] = true;
 }
 
 void VisionRos::publish_diagnostics() {
@@ -195,6 +224,7 @@ void VisionRos::publish_diagnostics() {
   st.values.push_back(diag_kv("frames", std::to_string(processed_)));
   for (std::size_t i = 0; i < kStatusCount; ++i) st.values.push_back(diag_kv(kNames[i], std::to_string(status_counts_[i])));
   st.values.push_back(diag_kv("frames unmatched", std::to_string(unmatched_)));
+  st.values.push_back(diag_kv("releases of unknown frames", releases_unknown_));
   st.values.push_back(diag_kv("latency p50 [ms]", diag_number(p50 * 1e3)));
   st.values.push_back(diag_kv("latency p99 [ms]", diag_number(p99 * 1e3)));
   st.values.push_back(diag_kv("latency max [ms]", diag_number(max * 1e3)));

@@ -10,6 +10,7 @@
 // on the target.  e = z_hat - r (eq. 21), u = PID(e) + psi theta.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -45,19 +46,51 @@ class PoiController {
   //! Not real-time safe: validates, allocates every buffer once.
   explicit PoiController(const PoiControllerParams& params);
 
-  //! Not real-time safe (learns).  The camera moves to the die whose nominal
-  //! table-frame offset is d_nom_m: the ILC learns from the iteration just
-  //! finished, the estimator re-opens its bias, and the next tick() plans the move.
+  //! Not real-time safe.  The controller owns the job: the dies to place, in
+  //! order, each given by its nominal table-frame offset d_nom [m] (die i of
+  //! the first seed: -(i-1) pitch).  The next tick() begins the first die and
+  //! every iteration_s later the controller moves on to the next one by
+  //! itself (learning between them); after the last die it holds that die on
+  //! the target and job_done() turns true.  A new job replaces the current one
+  //! from the next tick.  Throws ConfigError for an empty list or a
+  //! non-finite entry.
+  void start_job(const std::vector<double>& die_nominal_m);
+
+  //! Not real-time safe (learns).  Begins a die by hand (no job): the ILC
+  //! learns from the iteration just finished, the estimator re-opens its
+  //! bias, and the next tick() plans the move.
   void begin_die(double d_nom_m);
 
-  //! Real-time safe.  A frame released by the vision pipeline (die coordinates
-  //! already converted to table coordinates by the caller).  With
-  //! ilc.error_source = smoothed it is also kept for the iteration's smoother.
+  //! Real-time safe.  A die position measured by the vision pipeline in the
+  //! world (table-frame) x [m] with its capture time [s]: fused at the next
+  //! tick, after that tick's die change if any, relative to the die the
+  //! controller was placing at the capture time.  At most kInbox per tick
+  //! (more are counted in inbox_dropped()).
+  void push_measurement(double capture_time_s, double die_position_m);
+
+  //! Real-time safe.  The same for a sample already relative to the die's
+  //! nominal place (VisionSample.position_m = measured - d_nom).  With
+  //! ilc.error_source = smoothed the frame is also kept for the smoother.
   void push_vision(const VisionSample& s);
 
-  //! Real-time safe.  One control tick: estimator, reference, PID, feedforward.
-  //! Returns the force command [N] to hold over the next period.
+  //! Real-time safe.  One control tick: the job's die change when due, the
+  //! frames that arrived, estimator, reference, PID, feedforward.  Returns
+  //! the force command [N] to hold over the next period.
   double tick(double z_encoder_m);
+
+  //! Where the camera should centre its ROI for a frame at the next tick: the
+  //! estimated position of the die the controller will be placing then [m]
+  //! (C_v x + d_nom, world x).
+  double roi_request_m() const;
+  //! 0-based index in the job of the die being placed (-1 before the job).
+  int current_die() const { return static_cast<int>(job_next_) - 1; }
+  //! Nominal offset d_nom of the die being placed [m].
+  double die_nominal_m() const { return d_nom_; }
+  //! The job's last die has had its whole iteration.
+  bool job_done() const { return job_done_; }
+  //! Frames refused because more than kInbox arrived within one tick.
+  std::uint64_t inbox_dropped() const { return inbox_dropped_; }
+  static constexpr int kInbox = 16;
 
   const PoiControllerParams& params() const { return p_; }
   const MultiRateKalmanFilter& estimator() const { return kf_; }
@@ -88,6 +121,24 @@ class PoiController {
   std::int64_t ticks_ = 0;         //!< ticks since construction
   std::int64_t die_start_tick_ = 0;
   double v_start_ = 0.0;           //!< filter velocity at the iteration's first tick
+  // The job and the frames waiting for the next tick.
+  struct Inbox {
+    double capture_time_s;
+    double position_m;
+    bool world;  //!< position is the die's measured world x (else relative to d_nom)
+  };
+  std::vector<double> job_;
+  std::size_t job_next_ = 0;        //!< next die of the job to begin
+  bool job_active_ = false, job_begin_pending_ = false, job_done_ = false;
+  std::int64_t job_start_tick_ = 0; //!< tick at which the job's first die began
+  std::array<Inbox, kInbox> inbox_{};
+  int inbox_size_ = 0;
+  std::uint64_t inbox_dropped_ = 0;
+  //! d_nom of the die placed at tick k (the job's schedule; the current die without a job).
+  double die_nominal_at(std::int64_t k) const;
+  //! Moves the inbox into the estimator (after this tick's die change).
+  void flush_inbox();
+  void record_vision(const VisionSample& s);
   //! e = (smoothed die position) - r over the recorded ticks.
   std::vector<double> smoothed_error() const;
 };

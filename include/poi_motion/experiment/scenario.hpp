@@ -90,6 +90,9 @@ struct Scenario {
   int ticks_per_iteration() const;
   //! The controller's parameters (the estimator's sensor fields filled from the above).
   PoiControllerParams controller_params() const;
+  //! The controller's job: the nominal offset -(i-1) pitch of every die, in
+  //! order (the layout, not the offsets: the controller does not know them).
+  std::vector<double> die_nominals_m() const;
   int total_ticks() const { return ticks_per_iteration() * static_cast<int>(offsets_m.size()); }
   //! Throws ConfigError naming the key.
   void validate() const;

@@ -49,11 +49,11 @@ class SimulatedMachine {
   double d_nom_m() const { return -die_ * sc_.pitch_m; }
   double time_s() const { return static_cast<double>(k_) * sc_.h_encoder_s; }
 
-  //! Camera at this tick.  `predicted_poi_table_m` is the controller's latest
-  //! estimate of the point of interest in table coordinates (C_v x): the full
-  //! machine places the ROI on it (whole pixels).  On the full machine the
-  //! frame is rendered into `frame`.
-  Capture capture(double predicted_poi_table_m, cv::Mat& frame);
+  //! Camera at this tick.  `roi_request_m` is where the controller asked the
+  //! camera to look (world x, PoiController::roi_request_m): the full machine
+  //! places the ROI on it (whole pixels).  On the full machine the frame is
+  //! rendered into `frame`.
+  Capture capture(double roi_request_m, cv::Mat& frame);
 
   //! Encoder sample of this tick [m] (noise, quantisation).
   double encoder();
