@@ -14,7 +14,7 @@ set(POI_ROS_COMPONENTS roscpp std_msgs sensor_msgs diagnostic_msgs rosgraph_msgs
     image_transport rosbag topic_tools)
 find_package(catkin REQUIRED COMPONENTS message_generation ${POI_ROS_COMPONENTS})
 add_message_files(FILES
-  EncoderSample.msg FrameInfo.msg VisionMeasurement.msg ForceCommand.msg StateEstimate.msg TrialSummary.msg
+  SimTruth.msg ControllerTask.msg EncoderSample.msg FrameInfo.msg VisionMeasurement.msg ForceCommand.msg StateEstimate.msg TrialSummary.msg
   TrialSample.msg TrialData.msg FeedforwardParams.msg LearningSummary.msg AppliedForce.msg)
 generate_messages(DEPENDENCIES std_msgs sensor_msgs)
 catkin_package(
@@ -93,6 +93,7 @@ add_library(poi_motion_ros
   src/ros/vision_ros.cpp
   src/ros/controller_ros.cpp
   src/ros/bag_recorder_ros.cpp
+  src/ros/evaluator_ros.cpp
   src/ros/wirebonder_sim_ros.cpp
   src/ros/trial_controller_ros.cpp
   src/ros/rbf_ilc_ros.cpp
@@ -104,7 +105,7 @@ target_include_directories(poi_motion_ros PUBLIC
 target_link_libraries(poi_motion_ros PUBLIC poi_motion::sim ${catkin_LIBRARIES})
 target_compile_options(poi_motion_ros PRIVATE ${POI_MOTION_WARNINGS})
 add_dependencies(poi_motion_ros ${PROJECT_NAME}_generate_messages_cpp)
-foreach(node table_sim vision controller bag_recorder wirebonder_sim trial_controller rbf_ilc)
+foreach(node table_sim vision controller bag_recorder evaluator wirebonder_sim trial_controller rbf_ilc)
   add_executable(${node}_node src/ros/${node}_node.cpp)
   target_link_libraries(${node}_node PRIVATE poi_motion_ros)
   target_compile_options(${node}_node PRIVATE ${POI_MOTION_WARNINGS})
@@ -122,7 +123,7 @@ install(TARGETS poi_motion_ros
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION})
 install(FILES nodelet_plugins.xml DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
 install(DIRECTORY launch/ DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION}/launch)
-install(PROGRAMS scripts/ros_report.py scripts/ros_learning_report.py scripts/bench_ros_loop.py DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+install(PROGRAMS scripts/ros_learning_report.py scripts/bench_ros_loop.py DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 install(FILES scripts/poi_motion_msgs.py DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 
 # Single-process closed-loop runner.
@@ -220,6 +221,11 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
   add_test(NAME test_replay_nonfinite
     COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_replay_nonfinite.py
             ${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION} ${CMAKE_CURRENT_SOURCE_DIR}/test/config/one_die.yaml)
+  # The report race: experiment.launch record:=true report:=DIR ten times, every die in every report.
+  add_test(NAME test_report_every_die
+    COMMAND ${CATKIN_DEVEL_PREFIX}/env.sh /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_report_every_die.py
+            $<TARGET_FILE:poi_run> ${CMAKE_CURRENT_SOURCE_DIR}/test/config/three_dies.yaml
+            ${CMAKE_CURRENT_SOURCE_DIR}/launch/experiment.launch)
   add_test(NAME test_full_machine_targets
     COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_full_machine_targets.py
             $<TARGET_FILE:poi_run> ${CMAKE_CURRENT_SOURCE_DIR}/config)

@@ -8,6 +8,9 @@
   <class name="poi_motion/ControllerNodelet" type="poi_motion_ros::ControllerNodelet" base_class_type="nodelet::Nodelet">
     <description>Fixed-step estimator, PID and ILC feedforward at h_encoder.</description>
   </class>
+  <class name="poi_motion/EvaluatorNodelet" type="poi_motion_ros::EvaluatorNodelet" base_class_type="nodelet::Nodelet">
+    <description>Scores a simulated run against ground truth (sim/truth): per die SSE, MAE, settling time; writes the report.</description>
+  </class>
   <class name="poi_motion/BagRecorderNodelet" type="poi_motion_ros::BagRecorderNodelet" base_class_type="nodelet::Nodelet">
     <description>Records the run's topics into a bag; the simulator waits for it at tick 0 and before shutdown.</description>
   </class>

@@ -19,8 +19,8 @@
   <arg name="shutdown_when_done" default="true"/>
   <arg name="max_real_time_factor" default="0"/>  <!-- lock-step paced to at most this x real time; 0: unpaced -->
   <arg name="vision_respawn" default="false"/>    <!-- nodes only: restart a vision node that died -->
-  <arg name="ack_timeout_s" default="5"/>          <!-- lock-step: wall time a live vision pipeline may take per frame -->
-  <arg name="wait_for_summary" default="$(eval report != '')"/>  <!-- hold tick 0 until a summary listener is up -->
+  <arg name="ack_timeout_s" default="5"/>
+  <arg name="summary_listeners" default="0"/>   <!-- hold tick 0 until this many nodes besides the recorder listen to sim/trial_summary -->          <!-- lock-step: wall time a live vision pipeline may take per frame -->
   <arg name="bag" default="$(eval (report + '/run.bag') if report != '' else '/tmp/poi_motion.bag')"/>  <!-- default: the report folder's run.bag -->
 
   <include if="$(eval experiment == 'learning')" file="$(find poi_motion)/launch/learning.launch">
@@ -37,9 +37,9 @@
     <param name="/use_sim_time" value="$(arg sim_time)"/>
 
     <!-- What a replay needs: sensors, commands, estimates, ground truth, tf. -->
-    <arg name="record_always" value="encoder command state_estimate truth vision/measurement vision/ack trial_summary tf"/>
+    <arg name="record_always" value="encoder command state_estimate controller/task sim/truth vision/measurement vision/ack sim/trial_summary tf"/>
     <!-- Wall clock: also the force applied per tick and the command it came from. -->
-    <arg name="record_topics" value="$(eval record_always + ' diagnostics' + (' clock' if sim_time else ' applied_force') + (' camera/frame_info camera/image' if machine == 'full' else ''))"/>
+    <arg name="record_topics" value="$(eval record_always + ' diagnostics' + (' clock' if sim_time else ' applied_force') + (' camera/frame_info camera/image sim/vision_release' if machine == 'full' else ''))"/>
 
     <group if="$(arg nodelets)">
       <node pkg="nodelet" type="nodelet" name="poi_manager" args="manager" output="screen" required="true">
@@ -53,7 +53,7 @@
         <param name="h_vision_ms" value="$(arg h_vision_ms)"/>
         <param name="lockstep" value="$(arg sim_time)"/>
         <param name="shutdown_when_done" value="$(arg shutdown_when_done)"/>
-        <param name="wait_for_summary_subscriber" value="$(arg wait_for_summary)"/>
+        <param name="wait_for_evaluator" value="true"/>
         <param name="wait_for_recorder" value="$(arg record)"/>
         <param name="max_real_time_factor" value="$(arg max_real_time_factor)"/>
         <param name="ack_timeout_s" value="$(arg ack_timeout_s)"/>
@@ -69,6 +69,12 @@
         <param name="scenario_file" value="$(arg scenario)"/>
         <param name="machine" value="$(arg machine)"/>
         <param name="h_vision_ms" value="$(arg h_vision_ms)"/>
+      </node>
+      <node pkg="nodelet" type="nodelet" name="evaluator" args="load poi_motion/EvaluatorNodelet poi_manager --no-bond"
+            output="screen" required="true">
+        <param name="scenario_file" value="$(arg scenario)"/>
+        <param name="report" value="$(arg report)"/>
+        <param name="min_summary_subscribers" value="$(eval int(summary_listeners) + (1 if record else 0))"/>
       </node>
       <node pkg="nodelet" type="nodelet" name="controller" args="load poi_motion/ControllerNodelet poi_manager --no-bond"
             output="screen" required="true">
@@ -89,7 +95,7 @@
         <param name="h_vision_ms" value="$(arg h_vision_ms)"/>
         <param name="lockstep" value="$(arg sim_time)"/>
         <param name="shutdown_when_done" value="$(arg shutdown_when_done)"/>
-        <param name="wait_for_summary_subscriber" value="$(arg wait_for_summary)"/>
+        <param name="wait_for_evaluator" value="true"/>
         <param name="wait_for_recorder" value="$(arg record)"/>
         <param name="max_real_time_factor" value="$(arg max_real_time_factor)"/>
         <param name="ack_timeout_s" value="$(arg ack_timeout_s)"/>
@@ -105,6 +111,11 @@
         <param name="machine" value="$(arg machine)"/>
         <param name="h_vision_ms" value="$(arg h_vision_ms)"/>
       </node>
+      <node pkg="poi_motion" type="evaluator_node" name="evaluator" output="screen" required="true">
+        <param name="scenario_file" value="$(arg scenario)"/>
+        <param name="report" value="$(arg report)"/>
+        <param name="min_summary_subscribers" value="$(eval int(summary_listeners) + (1 if record else 0))"/>
+      </node>
       <node pkg="poi_motion" type="controller_node" name="controller" output="screen" required="true">
         <param name="scenario_file" value="$(arg scenario)"/>
         <param name="machine" value="$(arg machine)"/>
@@ -115,8 +126,5 @@
       </node>
     </group>
 
-    <node if="$(eval report != '')" pkg="poi_motion" type="ros_report.py" name="report" output="screen">
-      <param name="folder" value="$(arg report)"/>
-    </node>
   </group>
 </launch>

@@ -68,14 +68,14 @@ def wall_clock_jitter(scenario):
     from diagnostic_msgs.msg import DiagnosticArray
     proc = subprocess.Popen(["roslaunch", "poi_motion", "experiment.launch", "scenario:=" + scenario,
                              "machine:=synthetic", "sim_time:=false", "shutdown_when_done:=false",
-                             "wait_for_summary:=true"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                             "summary_listeners:=1"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     last = {}
     try:
         time.sleep(2.0)
         rospy.init_node("bench_ros_loop", anonymous=True, disable_signals=True)
         from poi_motion.msg import TrialSummary
         done = []
-        rospy.Subscriber("/trial_summary", TrialSummary, lambda m: done.append(m.last), queue_size=100)
+        rospy.Subscriber("/sim/trial_summary", TrialSummary, lambda m: done.append(m.last), queue_size=100)
 
         def on_diag(arr):
             for st in arr.status:

@@ -78,6 +78,15 @@ def by_tick(msgs, what):
     return out
 
 
+def die_position(truth, die):
+    """The true world x of 1-based die `die` in a SimTruth's window of dies."""
+    i = int(die) - truth.first_die
+    if not 0 <= i < len(truth.die_position_m):
+        raise AssertionError("tick %d: die %d is not in the truth's window %d..%d" % (
+            truth.tick, die, truth.first_die, truth.first_die + len(truth.die_position_m) - 1))
+    return truth.die_position_m[i]
+
+
 def replay_rows(path):
     """poi_replay --csv: one dict per setting, numbers as floats (17 digits)."""
     with open(path) as f:
@@ -115,7 +124,7 @@ class Pipeline(unittest.TestCase):
         cls.bag = rospy.get_param("~bag")
         cls.tmp = tempfile.TemporaryDirectory()
         rows = []
-        rospy.Subscriber("/trial_summary", TrialSummary, rows.append, queue_size=100)
+        rospy.Subscriber("/sim/trial_summary", TrialSummary, rows.append, queue_size=100)
         timeout = rospy.get_param("~timeout_s", 200.0)
         t0 = time.time()
         while not (rows and rows[-1].last) and time.time() - t0 < timeout and not rospy.is_shutdown():
@@ -135,15 +144,15 @@ class Pipeline(unittest.TestCase):
         with rosbag.Bag(cls.bag) as bag:
             info = bag.get_type_and_topic_info().topics
             cls.counts = {t: info[t].message_count for t in info}
-            msgs = {t: [] for t in ("/encoder", "/command", "/state_estimate", "/truth", "/vision/measurement",
-                                    "/trial_summary")}
+            msgs = {t: [] for t in ("/encoder", "/command", "/state_estimate", "/sim/truth", "/vision/measurement",
+                                    "/sim/trial_summary", "/controller/task")}
             for topic, m, _ in bag.read_messages(topics=list(msgs)):
                 msgs[topic].append(m)
         cls.msgs = msgs
         # Every die's summary: the bag has them all (the recorder is a summary
         # listener the simulator waits for; this checker may subscribe after
         # the first dies, and gets only the latched last one live).
-        cls.summaries = msgs["/trial_summary"]
+        cls.summaries = msgs["/sim/trial_summary"]
         if not (cls.summaries and cls.summaries[-1].last and cls.summaries[-1].die == rows[-1].die):
             raise AssertionError("the bag's trial summaries end with die %s, the live one is die %d" % (
                 cls.summaries[-1].die if cls.summaries else None, rows[-1].die))
@@ -176,11 +185,17 @@ class Pipeline(unittest.TestCase):
         n_ticks = len(self.series["t_s"])
         frames = sum(m.frames for m in self.summaries)
         self.assertEqual([m.tick for m in self.msgs["/encoder"]], list(range(n_ticks)))
-        for topic in ("/encoder", "/command", "/state_estimate", "/truth", "/clock", "/tf"):
+        for topic in ("/encoder", "/command", "/state_estimate", "/clock", "/tf"):
             self.assertEqual(self.counts.get(topic), n_ticks, topic)
+        # The truth of every tick and the end state after the last.
+        self.assertEqual(self.counts.get("/sim/truth"), n_ticks + 1)
+        # The controller says when it begins each die of its job.
+        tasks = self.msgs["/controller/task"]
+        self.assertEqual([t.die for t in tasks], list(range(1, len(self.summaries) + 1)))
+        self.assertEqual([t.tick for t in tasks], [int(np.flatnonzero(self.series["die"] == t.die)[0]) for t in tasks])
         for topic in ("/camera/frame_info", "/camera/image", "/vision/measurement", "/vision/ack"):
             self.assertEqual(self.counts.get(topic), frames, topic)
-        self.assertEqual(self.counts.get("/trial_summary"), len(self.summaries))
+        self.assertEqual(self.counts.get("/sim/trial_summary"), len(self.summaries))
 
     # -- ROS == poi_run ------------------------------------------------------
 
@@ -204,9 +219,10 @@ class Pipeline(unittest.TestCase):
         enc = by_tick(self.msgs["/encoder"], "/encoder")
         cmd = by_tick(self.msgs["/command"], "/command")
         est = by_tick(self.msgs["/state_estimate"], "/state_estimate")
-        truth = by_tick(self.msgs["/truth"], "/truth")
-        for what, d in (("/encoder", enc), ("/command", cmd), ("/state_estimate", est), ("/truth", truth)):
+        truth = by_tick(self.msgs["/sim/truth"], "/sim/truth")
+        for what, d in (("/encoder", enc), ("/command", cmd), ("/state_estimate", est)):
             self.assertEqual(sorted(d), list(range(n)), what + ": not one message per tick 0..%d" % (n - 1))
+        self.assertEqual(sorted(truth), list(range(n + 1)), "/sim/truth: ticks 0..%d and the end state" % (n - 1))
         ticks = range(n)
         self.assertGreater(len(set(s["die"])), 1, "the scenario should have several dies")
         # The encoder carries what it knows, the position; the die each tick
@@ -214,7 +230,8 @@ class Pipeline(unittest.TestCase):
         # encoder's view of the die adds that die's nominal offset.
         self.assert_same_series("z_encoder_die_m", [enc[k].position_m + self.nominal(s["die"][k]) for k in ticks],
                                 s["z_encoder_die_m"])
-        self.assert_same_series("z_true_m (truth)", [truth[k].z_hat_m for k in ticks], s["z_true_m"])
+        self.assert_same_series("z_true_m (sim/truth)", [die_position(truth[k], s["die"][k]) for k in ticks],
+                                s["z_true_m"])
         self.assert_same_series("z_hat_m (state_estimate)", [est[k].z_hat_m for k in ticks], s["z_hat_m"])
         self.assert_same_series("z_hat_m (command)", [cmd[k].z_hat_m for k in ticks], s["z_hat_m"])
         self.assert_same_series("u_n (command)", [cmd[k].force_n for k in ticks], s["u_n"])
@@ -269,7 +286,7 @@ class Pipeline(unittest.TestCase):
                          (bagged.die, bagged.sse_m, bagged.mae_m, bagged.st_s, bagged.frames), "live vs bagged summary")
         s = self.series
         cmd = by_tick(self.msgs["/command"], "/command")
-        truth = by_tick(self.msgs["/truth"], "/truth")
+        truth = by_tick(self.msgs["/sim/truth"], "/sim/truth")
         for m, r in zip(self.summaries, ref):
             print("die %d: ROS SSE %.17g m MAE %.17g m ST %.6g ms; poi_run SSE %s um MAE %s um ST %s ms" % (
                 m.die, m.sse_m, m.mae_m, m.st_s * 1e3, r["sse_um"], r["mae_um"], r["st_ms"]))
@@ -281,7 +298,8 @@ class Pipeline(unittest.TestCase):
             self.assertEqual(m.st_s * 1e3, r["st_ms"], "die %d settling time" % m.die)
             ticks = np.flatnonzero(s["die"] == m.die)
             for name, zt, zh in (("poi_run series", s["z_true_m"][ticks], s["z_hat_m"][ticks]),
-                                 ("bag", [truth[k].z_hat_m for k in ticks], [cmd[k].z_hat_m for k in ticks])):
+                                 ("bag", [die_position(truth[k], m.die) for k in ticks],
+                                  [cmd[k].z_hat_m for k in ticks])):
                 total = 0.0
                 for a, b in zip(zt, zh):
                     total += abs(a - b)
@@ -315,7 +333,7 @@ class Pipeline(unittest.TestCase):
         die2 = [int(k) for k in np.flatnonzero(self.series["die"] == 2)]
         bad_tick = die2[len(die2) // 2]
         with rosbag.Bag(self.bag) as src, rosbag.Bag(corrupt, "w") as dst:
-            for topic, m, t in src.read_messages(topics=["/encoder", "/command", "/state_estimate", "/truth",
+            for topic, m, t in src.read_messages(topics=["/encoder", "/command", "/state_estimate", "/sim/truth",
                                                          "/vision/measurement"]):
                 if topic == "/state_estimate" and m.tick == bad_tick:
                     m.z_hat_m = float("nan")

@@ -26,7 +26,7 @@ BIN_DIR, SCENARIO = sys.argv[1], sys.argv[2]
 # The generated messages of the devel space beside the binaries.
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(BIN_DIR.rstrip("/"))), "lib", "python3",
                                 "dist-packages"))
-from poi_motion.msg import EncoderSample, ForceCommand, StateEstimate, VisionMeasurement  # noqa: E402
+from poi_motion.msg import EncoderSample, ForceCommand, SimTruth, StateEstimate, VisionMeasurement  # noqa: E402
 
 TIMEOUT_S = 60  # each subprocess; a one-die run and replay take well under a second
 
@@ -76,7 +76,8 @@ class ReplayNonFinite(unittest.TestCase):
                 bag.write("/state_estimate", StateEstimate(tick=k, z_hat_m=z_hat[k], bias_m=s["offset_hat_m"][k],
                                                            measurements_received=received), stamp)
                 # The true offset is not in the series: off_um is not checked here.
-                bag.write("/truth", StateEstimate(tick=k, z_hat_m=z_true[k]), stamp)
+                bag.write("/sim/truth", SimTruth(tick=k, first_die=1, die_position_m=[z_true[k]],
+                                                 die_offset_m=[float("nan")]), stamp)
         return path
 
     @staticmethod

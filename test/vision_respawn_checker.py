@@ -40,7 +40,7 @@ class VisionRespawn(unittest.TestCase):
         self.rows = []
         self.diags = []  # (wall time, level, message, values)
         TrialSummary = import_messages()
-        rospy.Subscriber("/trial_summary", TrialSummary, self.on_summary, queue_size=1000)
+        rospy.Subscriber("/sim/trial_summary", TrialSummary, self.on_summary, queue_size=1000)
         rospy.Subscriber("/diagnostics", DiagnosticArray, self.on_diag, queue_size=1000)
         self.timeout = rospy.get_param("~timeout_s", 200.0)
         self.t0 = time.time()

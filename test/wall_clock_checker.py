@@ -26,7 +26,7 @@ class WallClock(unittest.TestCase):
     def test_jitter_and_deadline_misses_are_reported(self):
         TrialSummary = import_messages()
         rows, diags = [], []
-        rospy.Subscriber("/trial_summary", TrialSummary, rows.append, queue_size=100)
+        rospy.Subscriber("/sim/trial_summary", TrialSummary, rows.append, queue_size=100)
 
         def on_diag(arr):
             for st in arr.status:

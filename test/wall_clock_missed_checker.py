@@ -44,7 +44,7 @@ class WallClockMissed(unittest.TestCase):
         from std_msgs.msg import UInt64
         lock = threading.Lock()
         rows, diags = [], []
-        rospy.Subscriber("/trial_summary", TrialSummary, lambda m: rows.append(m), queue_size=100)
+        rospy.Subscriber("/sim/trial_summary", TrialSummary, lambda m: rows.append(m), queue_size=100)
 
         def on_diag(arr):
             for st in arr.status:

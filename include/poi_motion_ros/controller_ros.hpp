@@ -10,6 +10,7 @@
 //             not release a measurement the controller cannot receive yet;
 //             command (poi_motion/ForceCommand; the simulator applies it) and state_estimate
 //             (poi_motion/StateEstimate), one each per encoder sample;
+//             controller/task (poi_motion/ControllerTask) when it begins a die of its job;
 //             /diagnostics (diagnostic_msgs/DiagnosticArray) every
 //             ~diagnostics_period_s of simulated time.
 // Parameters  the scenario (~scenario_file, ~machine, ~seed: load_scenario_from_params;
@@ -98,6 +99,8 @@ class ControllerRos {
   ros::Publisher ack_pub_;             //!< vision/ack
   ros::Publisher force_pub_;           //!< command
   ros::Publisher state_pub_;           //!< state_estimate
+  ros::Publisher task_pub_;            //!< controller/task
+  int published_die_ = -1;             //!< job die of the last controller/task
   ros::Publisher diagnostics_pub_;     //!< /diagnostics
 
   mutable std::mutex mutex_;           //!< guards everything below

@@ -14,8 +14,9 @@
 //               sim/vision_release   std_msgs/UInt64         full machine: the capture tick of a frame the
 //                                    vision node may now report (the modelled processing delay,
 //                                    tau_vision plus jitter, is the simulation's; lock-step only)
-//               trial_summary        poi_motion/TrialSummary at the end of each die (latched)
-//               truth                poi_motion/StateEstimate true state per tick (only when subscribed)
+//               sim/truth            poi_motion/SimTruth     ground truth at the start of every tick and the
+//                                                            end state after the last (only when subscribed);
+//                                                            the evaluator scores the run from it
 //               applied_force        poi_motion/AppliedForce the force applied per tick and the command
 //                                                            it came from (only when subscribed)
 //               /diagnostics         diagnostic_msgs/DiagnosticArray "poi_motion table_sim" at the end
@@ -45,9 +46,10 @@
 //      timer (ack_timeout_s) ends a wait that does not complete: the missing
 //      measurements are counted late and written off.
 //   3. /clock = k h (every ~clock_every_n_ticks), then EncoderSample k.
-//   4. ForceCommand k: z_hat(k) = z_hat_m, apply_force(force_n); at the last
-//      tick of a die the metrics (compute_die_metrics, end state at (k+1) h)
-//      go out as TrialSummary; then tick k+1 starts.
+//   4. ForceCommand k: apply_force(force_n); then tick k+1 starts.  Scoring
+//      (SSE, MAE, settling time) is not the simulator's: the evaluator
+//      (evaluator_ros.hpp) does it from sim/truth, the controller's task and
+//      its estimates.
 // Everything runs from callbacks (no thread, no blocking wait), so the class
 // works under a single-threaded ros::spin and inside a nodelet manager; the
 // state is locked, so callbacks may also come from several threads.  Lock-step
@@ -99,8 +101,8 @@ struct TableSimOptions {
   int tf_every_n_ticks = 1;            //!< ~tf_every_n_ticks: world->table broadcast decimation
   int clock_every_n_ticks = 1;         //!< ~clock_every_n_ticks: /clock decimation (every node with
                                        //!< use_sim_time receives each /clock; message stamps unaffected)
-  bool wait_for_summary_subscriber = false;  //!< ~wait_for_summary_subscriber: tick 0 also waits for a
-                                             //!< subscriber of trial_summary (a reporter or a test)
+  bool wait_for_evaluator = false;     //!< ~wait_for_evaluator: tick 0 waits for sim/evaluator_ready,
+                                       //!< the shutdown after the last die for sim/evaluation_done
   bool wait_for_recorder = false;      //!< ~wait_for_recorder: tick 0 waits for recorder/ready, and the
                                        //!< shutdown after the last die for recorder/closed
   double max_real_time_factor = 0.0;   //!< ~max_real_time_factor: lock-step paced to at most this
@@ -125,14 +127,6 @@ struct TableSimStats {
   double wall_time_s = 0.0;                  //!< from tick 0 to the last force [s]
 };
 
-//! One finished die: the metrics of run_closed_loop (the simulator knows the
-//! truth, not the filter, so offset_error_end_m, offset_sigma_end_m and
-//! frames_fused stay 0) and the frames the camera captured.
-struct TableSimDie {
-  poi_motion::DieMetrics metrics;
-  std::uint64_t frames_captured = 0;
-};
-
 class TableSimRos {
  public:
   //! Not real-time safe.  Reads the parameters (ROS_FATAL and throws
@@ -148,7 +142,6 @@ class TableSimRos {
   bool done() const;
   bool failed() const;  //!< gave up before tick 0 (no controller within ~start_timeout_s)
   TableSimStats stats() const;
-  std::vector<TableSimDie> dies() const;  //!< finished dies, in order
   const poi_motion::Scenario& scenario() const { return sc_; }
   std::uint64_t seed() const { return seed_; }
   const TableSimOptions& options() const { return opt_; }
@@ -180,11 +173,13 @@ class TableSimRos {
   void on_vision_measurement(const poi_motion::VisionMeasurement::ConstPtr& msg);
   void on_pace_timer(const ros::WallTimerEvent& ev);
   void on_recorder_closed(const std_msgs::UInt64::ConstPtr& msg);
+  void on_evaluator_ready(const std_msgs::Bool::ConstPtr& msg);
+  void on_evaluation_done(const std_msgs::UInt64::ConstPtr& msg);
 
   struct Peers {
     bool controller = false;  //!< encoder subscribed, command published
     bool all = false;         //!< and vision/ack, the measurement path (vision node or controller)
-                              //!< and, if asked for, a trial_summary subscriber and the recorder
+                              //!< and, if asked for, the evaluator and the recorder
     std::string missing;      //!< who is not connected, for the log
   };
 
@@ -197,7 +192,7 @@ class TableSimRos {
   void try_advance();
   void publish_encoder(const ros::Time& clock);
   //! Step 4: applies the force of the tick in flight; true when the run is over.
-  bool end_tick(double force_n, double z_hat_m, bool have_command, std::uint64_t command_tick);
+  bool end_tick(double force_n, bool have_command, std::uint64_t command_tick);
   void publish_diagnostics();
   void handle_command(const poi_motion::ForceCommand& cmd);
   void handle_ack(std::uint64_t count);
@@ -207,7 +202,7 @@ class TableSimRos {
   void finish();
   poi_motion::VisionMeasurement::Ptr publish_frame(const poi_motion::Capture& cap, const ros::Time& stamp);
   void publish_tf(const poi_motion::Capture* cap, const ros::Time& stamp);
-  void publish_truth(const ros::Time& stamp);
+  void publish_truth(const ros::Time& stamp, bool end_of_run = false);
   void log_table() const;
   ros::Time tick_stamp(std::int64_t k) const;  //!< k h as ros::Time (the machine's time_s())
 
@@ -229,8 +224,7 @@ class TableSimRos {
   Phase phase_ = Phase::kWaitingForPeers;
   std::int64_t k_ = -1;                  //!< tick in flight
   double camera_roi_m_ = 0.0;            //!< ForceCommand(k-1).camera_roi_m
-  std::vector<double> z_true_, z_hat_;   //!< this die, per tick [m]
-  std::uint64_t frames_this_die_ = 0;
+  std::uint64_t frames_captured_ = 0;    //!< frames the camera took so far
   std::vector<InFlight> in_flight_;      //!< published, release tick not reached
   std::uint64_t required_acks_ = 0;      //!< acks needed before encoder k
   std::uint64_t written_off_ = 0;        //!< measurements given up on (late)
@@ -240,23 +234,23 @@ class TableSimRos {
   bool vision_was_up_ = true;
   bool pace_armed_ = false;
   bool recorder_closed_ = false;
+  bool evaluator_ready_ = false, evaluation_done_ = false;
   ros::WallTime wait_started_, start_wall_, start_poll_began_, finish_wall_;
   //! Wall-time log throttles.
   ros::WallTime last_late_warning_, last_stale_warning_, last_bad_force_warning_, last_start_info_;
   bool have_command_ = false;
   poi_motion::ForceCommand last_command_;  //!< wall-clock mode: the latest one
   TableSimStats stats_;
-  std::vector<TableSimDie> dies_;
   std::vector<geometry_msgs::TransformStamped> tf_;
 
   // ROS handles, declared last so they go first (no callback outlives the state).
-  ros::Publisher clock_pub_, encoder_pub_, frame_info_pub_, measurement_pub_, summary_pub_, truth_pub_;
+  ros::Publisher clock_pub_, encoder_pub_, frame_info_pub_, measurement_pub_, truth_pub_;
   ros::Publisher applied_pub_, diagnostics_pub_, release_pub_;
   std::unique_ptr<image_transport::ImageTransport> it_;
   image_transport::Publisher image_pub_;
   std::unique_ptr<tf2_ros::TransformBroadcaster> tf_broadcaster_;
   ros::Subscriber command_sub_, ack_sub_, recorder_ready_sub_, recorder_closed_sub_,
-      vision_watch_sub_;
+      vision_watch_sub_, evaluator_ready_sub_, evaluation_done_sub_;
   ros::WallTimer ack_timer_, start_timer_, shutdown_timer_, pace_timer_;
   ros::SteadyTimer wall_tick_timer_;
 };

@@ -31,7 +31,7 @@ BagRecorderRos::BagRecorderRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh
   }
   const int queue = optional_param(pnh_, "queue_size", 1000000, "an integer", 1, 100000000);
   quiet_s_ = optional_param(pnh_, "quiet_s", quiet_s_, "a number of seconds", 0.0, 60.0);
-  summary_topic_ = nh_.resolveName(optional_param<std::string>(pnh_, "close_after", "trial_summary", "a topic name"));
+  summary_topic_ = nh_.resolveName(optional_param<std::string>(pnh_, "close_after", "sim/trial_summary", "a topic name"));
 
   const std::filesystem::path folder = std::filesystem::path(path_).parent_path();
   if (!folder.empty()) std::filesystem::create_directories(folder);

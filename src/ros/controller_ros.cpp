@@ -8,6 +8,7 @@
 
 #include <boost/make_shared.hpp>
 #include <diagnostic_msgs/DiagnosticArray.h>
+#include <poi_motion/ControllerTask.h>
 #include <poi_motion/ForceCommand.h>
 #include <poi_motion/StateEstimate.h>
 #include <std_msgs/UInt64.h>
@@ -42,7 +43,8 @@ ControllerRos::ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_
   }
 
   force_pub_ = nh_.advertise<poi_motion::ForceCommand>("command", 100);
-  state_pub_ = nh_.advertise<poi_motion::StateEstimate>("state_estimate", 100);
+  state_pub_ = nh_.advertise<poi_motion::StateEstimate>("state_estimate", 10000);
+  task_pub_ = nh_.advertise<poi_motion::ControllerTask>("controller/task", 1000, /*latch=*/true);
   if (diagnostics_ticks_ > 0) diagnostics_pub_ = nh_.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
   // Lock-step: every message is waited for, so Nagle's algorithm would only add delay.
   const ros::TransportHints hints = ros::TransportHints().tcpNoDelay();
@@ -129,6 +131,21 @@ void ControllerRos::handle_encoder(const poi_motion::EncoderSample& e, Clock::ti
 
 double ControllerRos::step(std::uint64_t k, double z_encoder_m) {
   const double u = ctl_.tick(z_encoder_m);
+  if (ctl_.current_die() != published_die_) {
+    // A die of the job began at this tick: say so (what the controller does,
+    // for an evaluator, an operator or a camera that follows the job).
+    published_die_ = ctl_.current_die();
+    auto t = boost::make_shared<poi_motion::ControllerTask>();
+    t->header.stamp.fromSec(static_cast<double>(k) * h_encoder_s_);
+    t->header.frame_id = "table";
+    t->tick = k;
+    t->die = static_cast<std::uint32_t>(published_die_ + 1);
+    t->dies = static_cast<std::uint32_t>(ctl_.job_size());
+    t->die_nominal_m = ctl_.die_nominal_m();
+    t->target_m = ctl_.params().target_m;
+    t->iteration_s = ctl_.params().iteration_s;
+    task_pub_.publish(t);
+  }
   next_tick_ = k + 1;
   return u;
 }

@@ -8,6 +8,7 @@
 
 #include "poi_motion_ros/bag_recorder_ros.hpp"
 #include "poi_motion_ros/controller_ros.hpp"
+#include "poi_motion_ros/evaluator_ros.hpp"
 #include "poi_motion_ros/rbf_ilc_ros.hpp"
 #include "poi_motion_ros/trial_controller_ros.hpp"
 #include "poi_motion_ros/wirebonder_sim_ros.hpp"
@@ -52,6 +53,7 @@ class TableSimNodelet : public WrapperNodelet<TableSimRos> {};
 class VisionNodelet : public WrapperNodelet<VisionRos> {};
 class ControllerNodelet : public WrapperNodelet<ControllerRos> {};
 class BagRecorderNodelet : public WrapperNodelet<BagRecorderRos> {};
+class EvaluatorNodelet : public WrapperNodelet<EvaluatorRos> {};
 class WirebonderSimNodelet : public WrapperNodelet<WirebonderSimRos> {};
 class TrialControllerNodelet : public WrapperNodelet<TrialControllerRos> {};
 class RbfIlcNodelet : public WrapperNodelet<RbfIlcRos> {};
@@ -62,6 +64,7 @@ PLUGINLIB_EXPORT_CLASS(poi_motion_ros::TableSimNodelet, nodelet::Nodelet)
 PLUGINLIB_EXPORT_CLASS(poi_motion_ros::VisionNodelet, nodelet::Nodelet)
 PLUGINLIB_EXPORT_CLASS(poi_motion_ros::ControllerNodelet, nodelet::Nodelet)
 PLUGINLIB_EXPORT_CLASS(poi_motion_ros::BagRecorderNodelet, nodelet::Nodelet)
+PLUGINLIB_EXPORT_CLASS(poi_motion_ros::EvaluatorNodelet, nodelet::Nodelet)
 PLUGINLIB_EXPORT_CLASS(poi_motion_ros::WirebonderSimNodelet, nodelet::Nodelet)
 PLUGINLIB_EXPORT_CLASS(poi_motion_ros::TrialControllerNodelet, nodelet::Nodelet)
 PLUGINLIB_EXPORT_CLASS(poi_motion_ros::RbfIlcNodelet, nodelet::Nodelet)

@@ -39,6 +39,7 @@
 
 #include <poi_motion/EncoderSample.h>
 #include <poi_motion/ForceCommand.h>
+#include <poi_motion/SimTruth.h>
 #include <poi_motion/StateEstimate.h>
 #include <poi_motion/TrialData.h>
 #include <poi_motion/VisionMeasurement.h>
@@ -94,7 +95,7 @@ struct Recording {
   bool has_truth = false, has_estimates = false, has_camera = false;
 };
 
-Recording read_run(const std::string& path) {
+Recording read_run(const std::string& path, std::int64_t ticks_per_die) {
   rosbag::Bag bag(path, rosbag::bagmode::Read);
   Recording r;
   std::map<std::uint64_t, poi_motion::EncoderSample> enc;
@@ -114,11 +115,17 @@ Recording read_run(const std::string& path) {
         zh[s->tick] = s->z_hat_m;
         recv[s->tick] = s->measurements_received;
       }
-    } else if (t == "/truth") {
-      const auto s = m.instantiate<poi_motion::StateEstimate>();
-      if (s) {
-        zt[s->tick] = s->z_hat_m;
-        bt[s->tick] = s->bias_m;
+    } else if (t == "/sim/truth") {
+      // The die of the job at that tick (die i from tick (i - 1) N) within the
+      // truth's window of dies near the camera.
+      const auto s = m.instantiate<poi_motion::SimTruth>();
+      if (s && ticks_per_die > 0) {
+        const std::int64_t die = static_cast<std::int64_t>(s->tick) / ticks_per_die + 1;
+        const std::int64_t i = die - s->first_die;
+        if (i >= 0 && i < static_cast<std::int64_t>(s->die_position_m.size())) {
+          zt[s->tick] = s->die_position_m[static_cast<std::size_t>(i)];
+          bt[s->tick] = s->die_offset_m[static_cast<std::size_t>(i)];
+        }
       }
     } else if (t == "/vision/measurement") {
       const auto v = m.instantiate<poi_motion::VisionMeasurement>();
@@ -149,7 +156,7 @@ Recording read_run(const std::string& path) {
   for (const auto& [k, c] : recv) if (k < n) r.received[k] = c;
   for (const auto& [k, z] : zt) if (k < n) r.z_true_m[k] = z;
   for (const auto& [k, b] : bt) if (k < n) r.offset_true_m[k] = b;
-  r.has_truth = zt.size() == n;
+  r.has_truth = static_cast<std::uint64_t>(std::count_if(zt.begin(), zt.end(), [n](const auto& p) { return p.first < n; })) == n;
   r.has_estimates = zh.size() == n;
   if (force.size() != n) {
     throw std::runtime_error(path + ": /command has " + std::to_string(force.size()) + " messages for " +
@@ -352,11 +359,12 @@ int main(int argc, char** argv) {
     if (!o.count("bag")) usage("--bag is required");
     if (o.count("learning")) return run_learning(o["bag"], o);
     if (!o.count("scenario")) usage("--scenario is required (the file the run used)");
-    const Recording rec = read_run(o["bag"]);
     std::ifstream f(o["scenario"]);
     if (!f) throw std::runtime_error("cannot read '" + o["scenario"] + "'");
     std::stringstream text;
     text << f.rdbuf();
+    // The job's schedule (ticks per die) is the scenario's: the bag's truth is indexed by it.
+    const Recording rec = read_run(o["bag"], parse_scenario(text.str(), o["scenario"]).ticks_per_iteration());
     YAML::Node base = YAML::Load(text.str());
     const std::string machine = o.count("machine") ? o["machine"] : rec.has_camera ? "full" : "synthetic";
     set_key(base, "simulation.machine=" + machine);
@@ -364,7 +372,7 @@ int main(int argc, char** argv) {
     const std::string objective = o.count("objective") ? o["objective"] : rec.has_truth ? "truth" : "innovations";
     if (objective != "truth" && objective != "innovations")
       usage("--objective must be 'truth' or 'innovations', got '" + objective + "'");
-    if (objective == "truth" && !rec.has_truth) usage("--objective truth: the bag has no /truth topic");
+    if (objective == "truth" && !rec.has_truth) usage("--objective truth: the bag has no /sim/truth topic");
 
     // Every combination of the grid axes.
     std::vector<std::pair<std::string, std::vector<std::string>>> axes;

@@ -16,8 +16,7 @@
 #include "poi_motion/AppliedForce.h"
 #include "poi_motion/EncoderSample.h"
 #include "poi_motion/FrameInfo.h"
-#include "poi_motion/StateEstimate.h"
-#include "poi_motion/TrialSummary.h"
+#include "poi_motion/SimTruth.h"
 #include "poi_motion/validation.hpp"
 #include "poi_motion_ros/diagnostics.hpp"
 #include "poi_motion_ros/params.hpp"
@@ -33,7 +32,7 @@ using poi_motion::ConfigError;
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr std::size_t kQueue = 1000;        // nothing is dropped at 8 kHz in lock-step
 constexpr double kStartPollS = 0.01;        // peer check while waiting for tick 0
-constexpr double kShutdownGraceS = 0.5;     // lets the last TrialSummary leave before shutdown
+constexpr double kShutdownGraceS = 0.5;     // lets the last messages leave before shutdown
 constexpr double kWarnEveryS = 2.0;         // wall-time log throttle (the sim clock may stand still)
 constexpr int kNeighbourDies = 3;           // die_i frames published around the die under the camera
 
@@ -61,12 +60,6 @@ bool due(ros::WallTime* last) {
   return true;
 }
 
-std::string um(double m, int prec = 3) {
-  if (!std::isfinite(m)) return "nan";
-  char b[32];
-  std::snprintf(b, sizeof(b), "%.*f", prec, m * 1e6);
-  return b;
-}
 
 }  // namespace
 
@@ -93,8 +86,7 @@ TableSimOptions TableSimRos::read_options(const ros::NodeHandle& pnh) {
   o.shutdown_when_done = optional_param(pnh, "shutdown_when_done", o.shutdown_when_done, "a bool");
   o.tf_every_n_ticks = optional_param(pnh, "tf_every_n_ticks", o.tf_every_n_ticks, "an integer");
   o.clock_every_n_ticks = optional_param(pnh, "clock_every_n_ticks", o.clock_every_n_ticks, "an integer");
-  o.wait_for_summary_subscriber =
-      optional_param(pnh, "wait_for_summary_subscriber", o.wait_for_summary_subscriber, "a bool");
+  o.wait_for_evaluator = optional_param(pnh, "wait_for_evaluator", o.wait_for_evaluator, "a bool");
   o.max_real_time_factor = optional_param(pnh, "max_real_time_factor", o.max_real_time_factor, "a number");
   o.wait_for_recorder = optional_param(pnh, "wait_for_recorder", o.wait_for_recorder, "a bool");
   o.recorder_close_timeout_s =
@@ -117,13 +109,10 @@ TableSimRos::TableSimRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh
   full_ = sc_.machine == poi_motion::Machine::kFull;
   ticks_per_die_ = sc_.ticks_per_iteration();
   total_ticks_ = sc_.total_ticks();
-  z_true_.assign(static_cast<std::size_t>(ticks_per_die_), 0.0);
-  z_hat_.assign(static_cast<std::size_t>(ticks_per_die_), 0.0);
   in_flight_.reserve(64);
   tf_.reserve(2 + 2 * kNeighbourDies + 1);
   die_frames_.reserve(sc_.offsets_m.size());
   for (std::size_t i = 0; i < sc_.offsets_m.size(); ++i) die_frames_.push_back("die_" + std::to_string(i + 1));
-  dies_.reserve(sc_.offsets_m.size());
 
   const ros::TransportHints hints = ros::TransportHints().tcpNoDelay();
   if (use_sim_time_) clock_pub_ = nh_.advertise<rosgraph_msgs::Clock>("/clock", kQueue);
@@ -140,8 +129,7 @@ TableSimRos::TableSimRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh
     measurement_pub_ = nh_.advertise<poi_motion::VisionMeasurement>("vision/measurement", kQueue);
   }
   // Latched: a reporter that connects late still gets the final (last = true) summary.
-  summary_pub_ = nh_.advertise<poi_motion::TrialSummary>("trial_summary", kQueue, /*latch=*/true);
-  truth_pub_ = nh_.advertise<poi_motion::StateEstimate>("truth", kQueue);
+  truth_pub_ = nh_.advertise<poi_motion::SimTruth>("sim/truth", kQueue);
   // Wall clock does not wait for the recorder: a queue of 8 s at 8 kHz, so a
   // recorder that falls behind on a loaded machine loses none of them.
   applied_pub_ = nh_.advertise<poi_motion::AppliedForce>("applied_force", 65536);
@@ -149,6 +137,10 @@ TableSimRos::TableSimRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh
   tf_broadcaster_ = std::make_unique<tf2_ros::TransformBroadcaster>();
   command_sub_ = nh_.subscribe("command", kQueue, &TableSimRos::on_command, this, hints);
   ack_sub_ = nh_.subscribe("vision/ack", kQueue, &TableSimRos::on_ack, this, hints);
+  if (opt_.wait_for_evaluator) {
+    evaluator_ready_sub_ = nh_.subscribe("sim/evaluator_ready", 1, &TableSimRos::on_evaluator_ready, this, hints);
+    evaluation_done_sub_ = nh_.subscribe("sim/evaluation_done", 1, &TableSimRos::on_evaluation_done, this, hints);
+  }
   if (opt_.wait_for_recorder) {
     recorder_ready_sub_ = nh_.subscribe("recorder/ready", 1, &TableSimRos::on_recorder_ready, this, hints);
     recorder_closed_sub_ = nh_.subscribe("recorder/closed", 1, &TableSimRos::on_recorder_closed, this, hints);
@@ -196,10 +188,6 @@ TableSimStats TableSimRos::stats() const {
   return stats_;
 }
 
-std::vector<TableSimDie> TableSimRos::dies() const {
-  std::lock_guard<std::mutex> lock(mutex_);
-  return dies_;
-}
 
 // ---------------------------------------------------------------------------
 // Callbacks: lock, call one member.
@@ -231,11 +219,15 @@ void TableSimRos::on_wall_tick(const ros::SteadyTimerEvent& ev) {
 
 void TableSimRos::on_shutdown_timer(const ros::WallTimerEvent&) {
   std::lock_guard<std::mutex> lock(mutex_);
-  // With a recorder, the bag is closed before the run ends (or we give up
-  // after ~recorder_close_timeout_s and say so).
-  if (opt_.wait_for_recorder && !recorder_closed_) {
+  // With a recorder, the bag is closed before the run ends, and the evaluator
+  // has scored every die and written its report (or we give up after
+  // ~recorder_close_timeout_s and say so).
+  const bool waiting_recorder = opt_.wait_for_recorder && !recorder_closed_;
+  const bool waiting_evaluator = opt_.wait_for_evaluator && !evaluation_done_;
+  if (waiting_recorder || waiting_evaluator) {
     if ((ros::WallTime::now() - finish_wall_).toSec() < opt_.recorder_close_timeout_s) return;
-    ROS_ERROR("table_sim: the recorder did not close its bag within %g s; shutting down anyway",
+    ROS_ERROR("table_sim: %s within %g s; shutting down anyway",
+              waiting_recorder ? "the recorder did not close its bag" : "the evaluator did not finish",
               opt_.recorder_close_timeout_s);
   }
   ros::requestShutdown();  // idempotent: the repeats until the process ends are harmless
@@ -252,6 +244,17 @@ void TableSimRos::on_pace_timer(const ros::WallTimerEvent&) {
 void TableSimRos::on_recorder_ready(const std_msgs::Bool::ConstPtr& msg) {
   std::lock_guard<std::mutex> lock(mutex_);
   recorder_ready_ = recorder_ready_ || msg->data;
+}
+
+void TableSimRos::on_evaluator_ready(const std_msgs::Bool::ConstPtr& msg) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  evaluator_ready_ = evaluator_ready_ || msg->data;
+}
+
+void TableSimRos::on_evaluation_done(const std_msgs::UInt64::ConstPtr& msg) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  evaluation_done_ = true;
+  ROS_INFO("table_sim: the evaluator scored %llu dies", static_cast<unsigned long long>(msg->data));
 }
 
 void TableSimRos::on_recorder_closed(const std_msgs::UInt64::ConstPtr& msg) {
@@ -286,8 +289,9 @@ TableSimRos::Peers TableSimRos::peers() const {
     measurements = need(measurement_pub_.getNumSubscribers() > 0,
                         "a subscriber of vision/measurement (the controller)");
   }
-  const bool reporter = !opt_.wait_for_summary_subscriber ||
-                        need(summary_pub_.getNumSubscribers() > 0, "a subscriber of trial_summary (the reporter)");
+  const bool reporter = !opt_.wait_for_evaluator ||
+                        need(evaluator_ready_ && truth_pub_.getNumSubscribers() > 0,
+                             "the evaluator (sim/evaluator_ready and a sim/truth subscriber)");
   const bool recorder = !opt_.wait_for_recorder || need(recorder_ready_, "the bag recorder (recorder/ready)");
   p.controller = encoder && command;
   p.all = p.controller && ack && measurements && reporter && recorder;
@@ -350,13 +354,10 @@ void TableSimRos::begin_tick(std::int64_t k) {
   poi_motion::SimulatedMachine& m = *machine_;
   k_ = k;
   m.begin_tick(k);
-  const std::size_t kk = static_cast<std::size_t>(k % ticks_per_die_);
-  if (kk == 0) frames_this_die_ = 0;
-  z_true_[kk] = m.die_position_m(m.die(), m.time_s());
   const ros::Time stamp = tick_stamp(k);
   const poi_motion::Capture cap = m.capture(camera_roi_m_, frame_);
   if (cap.captured) {
-    ++frames_this_die_;
+    ++frames_captured_;
     // A frame nobody would localise is not published (nor waited for): the
     // controller runs on the encoder meanwhile and says so in its
     // diagnostics.  Only published frames are numbered, so the controller's
@@ -497,7 +498,7 @@ void TableSimRos::handle_command(const poi_motion::ForceCommand& cmd) {
     return;
   }
   camera_roi_m_ = cmd.camera_roi_m;
-  if (end_tick(cmd.force_n, cmd.z_hat_m, true, cmd.tick)) {
+  if (end_tick(cmd.force_n, true, cmd.tick)) {
     finish();
     return;
   }
@@ -509,14 +510,13 @@ void TableSimRos::wall_tick(double lateness_s) {
   if (phase_ == Phase::kDone) return;
   stats_.max_timer_lateness_s = std::max(stats_.max_timer_lateness_s, lateness_s);
   // The command of the tick in flight, or the latest one held.
-  double force_n = 0.0, z_hat_m = kNaN;
+  double force_n = 0.0;
   if (have_command_) {
     force_n = last_command_.force_n;
-    z_hat_m = last_command_.z_hat_m;
     camera_roi_m_ = last_command_.camera_roi_m;
   }
   if (!have_command_ || static_cast<std::int64_t>(last_command_.tick) != k_) ++stats_.missed_commands;
-  if (end_tick(force_n, z_hat_m, have_command_, have_command_ ? last_command_.tick : 0)) {
+  if (end_tick(force_n, have_command_, have_command_ ? last_command_.tick : 0)) {
     wall_tick_timer_.stop();
     finish();
     return;
@@ -526,10 +526,9 @@ void TableSimRos::wall_tick(double lateness_s) {
   publish_encoder(ros::Time((ros::WallTime::now() - start_wall_).toSec()));
 }
 
-bool TableSimRos::end_tick(double force_n, double z_hat_m, bool have_command, std::uint64_t command_tick) {
+bool TableSimRos::end_tick(double force_n, bool have_command, std::uint64_t command_tick) {
   poi_motion::SimulatedMachine& m = *machine_;
   const std::size_t kk = static_cast<std::size_t>(k_ % ticks_per_die_);
-  z_hat_[kk] = z_hat_m;
   if (!std::isfinite(force_n)) {
     ++stats_.bad_commands;
     if (due(&last_bad_force_warning_)) {
@@ -553,27 +552,6 @@ bool TableSimRos::end_tick(double force_n, double z_hat_m, bool have_command, st
   }
   const bool last_tick = k_ + 1 >= total_ticks_;
   if (static_cast<int>(kk) == ticks_per_die_ - 1) {
-    // Exactly run_closed_loop: the end state after the last force, at (k + 1) h.
-    const int die = m.die();
-    const double t_end = static_cast<double>(k_ + 1) * sc_.h_encoder_s;
-    TableSimDie d;
-    d.metrics = poi_motion::compute_die_metrics(z_true_, z_hat_, m.die_position_m(die, t_end), sc_.target_m,
-                                                sc_.h_encoder_s);
-    d.metrics.die = die + 1;
-    d.metrics.offset_m = sc_.offsets_m[static_cast<std::size_t>(die)];
-    d.frames_captured = frames_this_die_;
-    dies_.push_back(d);
-    auto s = boost::make_shared<poi_motion::TrialSummary>();
-    s->header.stamp = ros::Time(t_end);
-    s->header.frame_id = kWorldFrame;
-    s->die = d.metrics.die;
-    s->offset_m = d.metrics.offset_m;
-    s->sse_m = d.metrics.sse_m;
-    s->mae_m = d.metrics.mae_m;
-    s->st_s = d.metrics.st_s;
-    s->frames = d.frames_captured;
-    s->last = last_tick;
-    summary_pub_.publish(s);
     publish_diagnostics();
   }
   return last_tick;
@@ -608,6 +586,9 @@ void TableSimRos::publish_diagnostics() {
 }
 
 void TableSimRos::finish() {
+  // The end state after the last force (the last die's SSE), as one more truth.
+  k_ = total_ticks_;
+  publish_truth(tick_stamp(k_), /*end_of_run=*/true);
   phase_ = Phase::kDone;
   finish_wall_ = ros::WallTime::now();
   stats_.wall_time_s = (finish_wall_ - start_wall_).toSec();
@@ -670,20 +651,27 @@ void TableSimRos::publish_tf(const poi_motion::Capture* cap, const ros::Time& st
   if (!tf_.empty()) tf_broadcaster_->sendTransform(tf_);
 }
 
-void TableSimRos::publish_truth(const ros::Time& stamp) {
+void TableSimRos::publish_truth(const ros::Time& stamp, bool end_of_run) {
   if (truth_pub_.getNumSubscribers() == 0) return;
   const poi_motion::SimulatedMachine& m = *machine_;
-  auto s = boost::make_shared<poi_motion::StateEstimate>();
+  auto s = boost::make_shared<poi_motion::SimTruth>();
   s->header.stamp = stamp;
   s->header.frame_id = kWorldFrame;
   s->tick = static_cast<std::uint64_t>(k_);
-  s->position_m = m.table_position_m();
-  s->velocity_m_per_s = m.poi_velocity_m_per_s();
-  s->bias_m = m.true_offset_m(m.die(), m.time_s());
-  s->z_hat_m = m.die_position_m(m.die(), m.time_s());
-  s->mode = 0;
-  s->innovation_m = kNaN;
-  s->nis = kNaN;
+  s->table_position_m = m.table_position_m();
+  s->poi_velocity_m_per_s = m.poi_velocity_m_per_s();
+  // The die under the camera (the machine's) and its neighbours: the
+  // evaluator scores the die the controller says it placed.
+  const int n = static_cast<int>(sc_.offsets_m.size());
+  const int first = std::max(0, m.die() - 1), last = std::min(n - 1, m.die() + 1);
+  const double t = static_cast<double>(k_) * sc_.h_encoder_s;
+  s->first_die = first + 1;
+  for (int j = first; j <= last; ++j) {
+    s->die_position_m.push_back(m.die_position_m(j, t));
+    s->die_offset_m.push_back(m.true_offset_m(j, t));
+  }
+  s->frames_captured = frames_captured_;
+  s->end_of_run = end_of_run;
   truth_pub_.publish(s);
 }
 
@@ -696,20 +684,7 @@ void TableSimRos::log_table() const {
                 sc_.name.c_str(), poi_motion::to_string(sc_.machine), static_cast<unsigned long long>(seed_),
                 opt_.lockstep ? "lock-step" : "wall clock", simulated_s, stats_.wall_time_s,
                 stats_.wall_time_s > 0.0 ? simulated_s / stats_.wall_time_s : 0.0);
-  o << line << "  die  offset_um |     SSE_um |     MAE_um |    ST_ms | frames\n";
-  for (const TableSimDie& d : dies_) {
-    const poi_motion::DieMetrics& m = d.metrics;
-    char st[32];
-    if (std::isfinite(m.st_s)) {
-      std::snprintf(st, sizeof(st), "%.3f", m.st_s * 1e3);
-    } else {
-      std::snprintf(st, sizeof(st), "never");
-    }
-    std::snprintf(line, sizeof(line), "  %3d  %9.3f | %10s | %10s | %8s | %6llu\n", m.die, m.offset_m * 1e6,
-                  um(m.sse_m, 6).c_str(), um(m.mae_m, 6).c_str(), st,
-                  static_cast<unsigned long long>(d.frames_captured));
-    o << line;
-  }
+  o << line;
   std::snprintf(line, sizeof(line),
                 "  measurements: %llu published, %llu acked, %llu late, %llu frames dropped without a vision node; ack waits %llu; "
                 "commands: %llu stale, %llu missed, %llu non-finite",

@@ -86,6 +86,8 @@ class PoiController {
   int current_die() const { return static_cast<int>(job_next_) - 1; }
   //! Nominal offset d_nom of the die being placed [m].
   double die_nominal_m() const { return d_nom_; }
+  //! Dies in the current job (0 without one).
+  std::size_t job_size() const { return job_.size(); }
   //! The job's last die has had its whole iteration.
   bool job_done() const { return job_done_; }
   //! Frames refused because more than kInbox arrived within one tick.
