@@ -3,4 +3,3 @@
 Header header            # stamp: the sample time; frame_id: the axis
 uint64 tick              # sample sequence number k (consecutive; a gap is a lost sample)
 float64 position_m       # encoder reading of the table [m]
-float64 accel_poi_m_per_s2   # accelerometer at the point of interest [m/s^2] (NaN: none)

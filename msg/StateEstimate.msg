@@ -1,4 +1,5 @@
-# The multi-rate Kalman filter's state after a tick.
+# The controller's state after a tick: the multi-rate Kalman filter's
+# estimate and what the controller made of it (its output, not a sensor's).
 Header header
 uint64 tick
 float64 position_m         # table position [m]
@@ -10,3 +11,6 @@ int32 mode                 # the seed's mode 1, 2 or 3
 float64 innovation_m       # last vision innovation [m]
 float64 nis                # its normalised innovation squared
 uint64 measurements_received  # VisionMeasurement messages received before this tick (all fused by it)
+float64 reference_m        # the die's reference r [m]
+float64 feedforward_n      # the ILC feedforward [N]
+float64 force_n            # the command u [N]

@@ -233,16 +233,17 @@ class Pipeline(unittest.TestCase):
         self.assert_same_series("z_true_m (sim/truth)", [die_position(truth[k], s["die"][k]) for k in ticks],
                                 s["z_true_m"])
         self.assert_same_series("z_hat_m (state_estimate)", [est[k].z_hat_m for k in ticks], s["z_hat_m"])
-        self.assert_same_series("z_hat_m (command)", [cmd[k].z_hat_m for k in ticks], s["z_hat_m"])
         self.assert_same_series("u_n (command)", [cmd[k].force_n for k in ticks], s["u_n"])
-        self.assert_same_series("r_m (command)", [cmd[k].r_m for k in ticks], s["r_m"])
+        self.assert_same_series("u_n (state_estimate)", [est[k].force_n for k in ticks], s["u_n"])
+        self.assert_same_series("ff_n (state_estimate)", [est[k].feedforward_n for k in ticks], s["ff_n"])
+        self.assert_same_series("r_m (state_estimate)", [est[k].reference_m for k in ticks], s["r_m"])
         self.assert_same_series("offset_hat_m", [est[k].bias_m for k in ticks], s["offset_hat_m"])
         # poi_run writes sqrt(P(2,2)); IEEE sqrt is correctly rounded in both.
         self.assert_same_series("offset_sigma_m", [math.sqrt(est[k].covariance[8]) for k in ticks],
                                 s["offset_sigma_m"])
         self.assert_same_series("mode", [est[k].mode for k in ticks], s["mode"])
-        # Not compared: ff_n (not published) and acc_poi_m_per_s2 (the simulator
-        # publishes NaN unless ~publish_accelerometer; see table_sim_ros.cpp).
+        # Not compared: acc_poi_m_per_s2 (the simulator publishes the
+        # accelerometer only with ~publish_accelerometer; see table_sim_ros.cpp).
 
         # Frames: released at the same ticks with the same positions and capture
         # times; the filter processed a frame at the same ticks, with the same
@@ -285,7 +286,7 @@ class Pipeline(unittest.TestCase):
         self.assertEqual((live.die, live.sse_m, live.mae_m, live.st_s, live.frames),
                          (bagged.die, bagged.sse_m, bagged.mae_m, bagged.st_s, bagged.frames), "live vs bagged summary")
         s = self.series
-        cmd = by_tick(self.msgs["/command"], "/command")
+        est = by_tick(self.msgs["/state_estimate"], "/state_estimate")
         truth = by_tick(self.msgs["/sim/truth"], "/sim/truth")
         for m, r in zip(self.summaries, ref):
             print("die %d: ROS SSE %.17g m MAE %.17g m ST %.6g ms; poi_run SSE %s um MAE %s um ST %s ms" % (
@@ -299,7 +300,7 @@ class Pipeline(unittest.TestCase):
             ticks = np.flatnonzero(s["die"] == m.die)
             for name, zt, zh in (("poi_run series", s["z_true_m"][ticks], s["z_hat_m"][ticks]),
                                  ("bag", [die_position(truth[k], m.die) for k in ticks],
-                                  [cmd[k].z_hat_m for k in ticks])):
+                                  [est[k].z_hat_m for k in ticks])):
                 total = 0.0
                 for a, b in zip(zt, zh):
                     total += abs(a - b)

@@ -63,7 +63,7 @@ class ReplayNonFinite(unittest.TestCase):
             received = 0  # measurements the controller had before each tick
             for k in range(len(s["t_s"])):
                 stamp = rospy.Time.from_sec(1.0 + k * self.h)
-                e = EncoderSample(tick=k, position_m=s["z_encoder_die_m"][k], accel_poi_m_per_s2=float("nan"))
+                e = EncoderSample(tick=k, position_m=s["z_encoder_die_m"][k])
                 bag.write("/encoder", e, stamp)
                 if math.isfinite(s["vision_m"][k]):
                     # Fused at tick k: it arrived before the controller's tick k.
@@ -72,7 +72,7 @@ class ReplayNonFinite(unittest.TestCase):
                         capture_tick=capture, position_m=s["vision_m"][k],
                         status=VisionMeasurement.STATUS_FOUND, confidence=1.0), stamp)
                     received += 1
-                bag.write("/command", ForceCommand(tick=k, force_n=force[k], z_hat_m=z_hat[k], r_m=s["r_m"][k]), stamp)
+                bag.write("/command", ForceCommand(tick=k, force_n=force[k]), stamp)
                 bag.write("/state_estimate", StateEstimate(tick=k, z_hat_m=z_hat[k], bias_m=s["offset_hat_m"][k],
                                                            measurements_received=received), stamp)
                 # The true offset is not in the series: off_um is not checked here.

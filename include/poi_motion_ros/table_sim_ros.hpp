@@ -7,6 +7,7 @@
 //   publishes   /clock               rosgraph_msgs/Clock     tick time k h (when /use_sim_time is true;
 //                                                            lock-step requires it)
 //               encoder              poi_motion/EncoderSample one per tick
+//               accelerometer        poi_motion/AccelerometerSample one per tick (~publish_accelerometer)
 //               camera/frame_info    poi_motion/FrameInfo    full machine: right before each frame
 //               camera/image         sensor_msgs/Image       full machine: mono8 ROI, frame_id "camera"
 //               vision/measurement   poi_motion/VisionMeasurement synthetic machine (the vision node's
@@ -41,7 +42,7 @@
 //      told with sim/vision_release.
 //   2. The encoder of tick k is held until the controller has received every
 //      measurement numbered up to the highest n released by tick k:
-//      acked = max(vision/ack, ForceCommand.measurements_received) >= that n.
+//      vision/ack (the controller's count of measurements received) >= that n.
 //      Measurements travel FIFO, so this is exact with jitter too.  A wall
 //      timer (ack_timeout_s) ends a wait that does not complete: the missing
 //      measurements are counted late and written off.
@@ -95,7 +96,7 @@ struct TableSimOptions {
   bool lockstep = true;                //!< ~lockstep: simulated time, one tick per command
   double ack_timeout_s = 5.0;          //!< ~ack_timeout_s: wall time to wait for a measurement [s]
   double start_timeout_s = 10.0;       //!< ~start_timeout_s: wall time to wait for the peers [s]
-  bool publish_accelerometer = false;  //!< ~publish_accelerometer: draw the accelerometer, else send NaN
+  bool publish_accelerometer = false;  //!< ~publish_accelerometer: draw the accelerometer and publish it
                                        //!< (poi_run draws it only when it records a series)
   bool shutdown_when_done = true;      //!< ~shutdown_when_done: ros::requestShutdown() after the last die
   int tf_every_n_ticks = 1;            //!< ~tf_every_n_ticks: world->table broadcast decimation
@@ -116,7 +117,7 @@ struct TableSimOptions {
 struct TableSimStats {
   std::int64_t ticks_done = 0;              //!< ticks whose force has been applied
   std::uint64_t measurements_published = 0;  //!< frames (full) or synthetic measurements sent
-  std::uint64_t measurements_acked = 0;      //!< the controller's count (vision/ack, ForceCommand)
+  std::uint64_t measurements_acked = 0;      //!< the controller's count (vision/ack)
   std::uint64_t late_measurements = 0;       //!< written off after ack_timeout_s (lock-step)
   std::uint64_t frames_without_vision = 0;   //!< full machine: frames not published: no vision node was up
   std::uint64_t ack_waits = 0;               //!< ticks whose encoder had to wait for an ack
@@ -245,7 +246,7 @@ class TableSimRos {
 
   // ROS handles, declared last so they go first (no callback outlives the state).
   ros::Publisher clock_pub_, encoder_pub_, frame_info_pub_, measurement_pub_, truth_pub_;
-  ros::Publisher applied_pub_, diagnostics_pub_, release_pub_;
+  ros::Publisher applied_pub_, diagnostics_pub_, release_pub_, accel_pub_;
   std::unique_ptr<image_transport::ImageTransport> it_;
   image_transport::Publisher image_pub_;
   std::unique_ptr<tf2_ros::TransformBroadcaster> tf_broadcaster_;

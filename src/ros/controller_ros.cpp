@@ -75,7 +75,7 @@ void ControllerRos::on_measurement(const poi_motion::VisionMeasurementConstPtr& 
   std::lock_guard<std::mutex> lock(mutex_);
   auto ack = boost::make_shared<std_msgs::UInt64>();
   ack->data = handle_measurement(*msg);
-  // Not advertised yet: the next command carries the count (measurements_received).
+  // Not advertised yet: the simulator does not start before it is.
   if (ack_pub_) ack_pub_.publish(ack);
 }
 
@@ -159,9 +159,6 @@ void ControllerRos::publish_outputs(const poi_motion::EncoderSample& e, double u
   cmd->tick = e.tick;
   cmd->force_n = u_n;
   cmd->camera_roi_m = ctl_.roi_request_m();
-  cmd->z_hat_m = ctl_.z_hat_m();
-  cmd->r_m = ctl_.r_m();
-  cmd->measurements_received = received_;
   force_pub_.publish(cmd);
 
   auto st = boost::make_shared<poi_motion::StateEstimate>();
@@ -180,6 +177,9 @@ void ControllerRos::publish_outputs(const poi_motion::EncoderSample& e, double u
   st->innovation_m = kf.last_vision_outcome().innovation_m;
   st->nis = kf.last_vision_outcome().nis;
   st->measurements_received = received_;
+  st->reference_m = ctl_.r_m();
+  st->feedforward_n = ctl_.feedforward_n();
+  st->force_n = u_n;
   state_pub_.publish(st);
 }
 

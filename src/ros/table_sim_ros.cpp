@@ -14,6 +14,7 @@
 #include <sensor_msgs/image_encodings.h>
 
 #include "poi_motion/AppliedForce.h"
+#include "poi_motion/AccelerometerSample.h"
 #include "poi_motion/EncoderSample.h"
 #include "poi_motion/FrameInfo.h"
 #include "poi_motion/SimTruth.h"
@@ -117,6 +118,7 @@ TableSimRos::TableSimRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh
   const ros::TransportHints hints = ros::TransportHints().tcpNoDelay();
   if (use_sim_time_) clock_pub_ = nh_.advertise<rosgraph_msgs::Clock>("/clock", kQueue);
   encoder_pub_ = nh_.advertise<poi_motion::EncoderSample>("encoder", kQueue);
+  if (opt_.publish_accelerometer) accel_pub_ = nh_.advertise<poi_motion::AccelerometerSample>("accelerometer", kQueue);
   if (full_) {
     frame_info_pub_ = nh_.advertise<poi_motion::FrameInfo>("camera/frame_info", kQueue);
     release_pub_ = nh_.advertise<std_msgs::UInt64>("sim/vision_release", kQueue);
@@ -447,8 +449,15 @@ void TableSimRos::publish_encoder(const ros::Time& clock) {
   e->position_m = m.encoder();
   // The accelerometer has a random stream of its own, which run_closed_loop
   // draws only when it records a series (poi_run --json does not): off by default.
-  e->accel_poi_m_per_s2 = opt_.publish_accelerometer ? m.accelerometer() : kNaN;
   encoder_pub_.publish(e);
+  if (opt_.publish_accelerometer) {
+    auto a = boost::make_shared<poi_motion::AccelerometerSample>();
+    a->header.stamp = e->header.stamp;
+    a->header.frame_id = "poi";
+    a->tick = e->tick;
+    a->acceleration_m_per_s2 = m.accelerometer();
+    accel_pub_.publish(a);
+  }
 }
 
 void TableSimRos::note_acked(std::uint64_t count) {
@@ -481,7 +490,6 @@ void TableSimRos::handle_ack_timeout() {
 }
 
 void TableSimRos::handle_command(const poi_motion::ForceCommand& cmd) {
-  note_acked(cmd.measurements_received);
   if (!opt_.lockstep) {
     last_command_ = cmd;
     have_command_ = true;
@@ -494,7 +502,7 @@ void TableSimRos::handle_command(const poi_motion::ForceCommand& cmd) {
                static_cast<unsigned long long>(cmd.tick), static_cast<long long>(k_),
                phase_ == Phase::kWaitingForCommand ? "its encoder is out" : "its encoder is not out yet");
     }
-    try_advance();  // its measurements_received may be the ack we wait for
+    try_advance();
     return;
   }
   camera_roi_m_ = cmd.camera_roi_m;

@@ -83,8 +83,6 @@ void TrialControllerRos::on_sample(const poi_motion::TrialSample::ConstPtr& msg)
   c->header.stamp = msg->header.stamp;
   c->tick = static_cast<std::uint64_t>(trial_) * ref_.size() + k;
   c->force_n = u;
-  c->r_m = ref_.r_m[k];
-  c->z_hat_m = msg->position_m;
   command_pub_.publish(c);
   if (next_k_ < ref_.size()) return;
   publish_trial_data();
