@@ -14,7 +14,7 @@ set(POI_ROS_COMPONENTS roscpp std_msgs sensor_msgs diagnostic_msgs rosgraph_msgs
     image_transport rosbag topic_tools)
 find_package(catkin REQUIRED COMPONENTS message_generation ${POI_ROS_COMPONENTS})
 add_message_files(FILES
-  SimTruth.msg ControllerTask.msg AccelerometerSample.msg EncoderSample.msg FrameInfo.msg VisionMeasurement.msg ForceCommand.msg StateEstimate.msg TrialSummary.msg
+  SimTruth.msg ControllerTask.msg AccelerometerSample.msg EncoderSample.msg VisionMeasurement.msg ForceCommand.msg StateEstimate.msg TrialSummary.msg
   TrialSample.msg TrialData.msg FeedforwardParams.msg LearningSummary.msg AppliedForce.msg)
 generate_messages(DEPENDENCIES std_msgs sensor_msgs)
 catkin_package(

@@ -39,7 +39,7 @@
     <!-- What a replay needs: sensors, commands, estimates, ground truth, tf. -->
     <arg name="record_always" value="encoder command state_estimate controller/task sim/truth vision/measurement vision/ack sim/trial_summary tf"/>
     <!-- Wall clock: also the force applied per tick and the command it came from. -->
-    <arg name="record_topics" value="$(eval record_always + ' diagnostics' + (' clock' if sim_time else ' applied_force') + (' camera/frame_info camera/image sim/vision_release' if machine == 'full' else ''))"/>
+    <arg name="record_topics" value="$(eval record_always + ' diagnostics' + (' clock' if sim_time else ' applied_force') + (' camera/camera_info camera/image sim/vision_release' if machine == 'full' else ''))"/>
 
     <group if="$(arg nodelets)">
       <node pkg="nodelet" type="nodelet" name="poi_manager" args="manager" output="screen" required="true">

@@ -2,10 +2,9 @@
 # lock-step simulated time: when the simulation releases it, modelling the
 # processing delay).  Nothing about dies or plans: the controller knows which
 # die it was placing at the capture time.
-Header header            # stamp: capture time; frame_id: the camera frame
-uint64 capture_tick      # the control period the capture falls in
-float64 position_m       # measured die centre in the world frame [m] (ROI centre + x)
-float64 x_camera_m       # measured die centre in the camera (ROI) frame [m]
+Header header            # stamp: capture time (the image's); frame_id: the camera frame
+float64 x_m              # measured die centre along x in the camera frame [m] (from the optical axis)
+float64 sigma_m          # its standard deviation as the localiser expects it [m]
 uint8 STATUS_FOUND=0
 uint8 STATUS_NO_DIE=1
 uint8 STATUS_PARTIAL_DIE=2

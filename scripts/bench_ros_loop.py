@@ -16,7 +16,7 @@ of a ROS run's wall time is messaging:
   per tick   (synthetic machine): encoder -> controller -> command -> simulator,
              the round trip every tick waits for;
   per frame  (full machine, beyond the synthetic run and beyond poi_run's own
-             rendering + localisation): camera/image + frame_info -> vision ->
+             rendering + localisation): camera/image + camera_info -> vision ->
              vision/measurement -> controller -> vision/ack -> simulator.
 """
 import argparse

@@ -265,7 +265,7 @@ class BadParameter(unittest.TestCase):
                                      "__name:=" + ns.strip("/")], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                     text=True)
             try:
-                topic = "/camera/frame_info"
+                topic = "/camera/image"
                 deadline = time.time() + RUN_TIMEOUT_S
                 while good.poll() is None and time.time() < deadline and not self.subscribes(manager, topic):
                     time.sleep(0.05)

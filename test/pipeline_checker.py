@@ -193,7 +193,7 @@ class Pipeline(unittest.TestCase):
         tasks = self.msgs["/controller/task"]
         self.assertEqual([t.die for t in tasks], list(range(1, len(self.summaries) + 1)))
         self.assertEqual([t.tick for t in tasks], [int(np.flatnonzero(self.series["die"] == t.die)[0]) for t in tasks])
-        for topic in ("/camera/frame_info", "/camera/image", "/vision/measurement", "/vision/ack"):
+        for topic in ("/camera/camera_info", "/camera/image", "/vision/measurement", "/vision/ack", "/sim/vision_release"):
             self.assertEqual(self.counts.get(topic), frames, topic)
         self.assertEqual(self.counts.get("/sim/trial_summary"), len(self.summaries))
 
@@ -262,8 +262,10 @@ class Pipeline(unittest.TestCase):
             released[k] = m
         vision_ticks = np.flatnonzero(np.isfinite(s["vision_m"]))
         self.assertEqual(sorted(released), list(vision_ticks), "release ticks")
-        self.assert_same_series("vision_m", [released[k].position_m for k in vision_ticks], s["vision_m"][vision_ticks])
-        self.assert_same_series("vision_capture_s", [released[k].capture_tick * h for k in vision_ticks],
+        # The measurement is in the camera frame; the camera's origin is world x 0.
+        self.assert_same_series("vision_m", [0.0 + released[k].x_m for k in vision_ticks], s["vision_m"][vision_ticks])
+        self.assert_same_series("vision_capture_s", [round(released[k].header.stamp.to_sec() / h) * h
+                                                     for k in vision_ticks],
                                 s["vision_capture_s"][vision_ticks])
         processed = np.flatnonzero(np.isfinite(s["innovation_m"]))
         self.assertEqual(len(processed), self.ref["diagnostics"]["frames_fused"] + self.ref["diagnostics"]["frames_gated"])

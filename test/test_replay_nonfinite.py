@@ -68,9 +68,10 @@ class ReplayNonFinite(unittest.TestCase):
                 if math.isfinite(s["vision_m"][k]):
                     # Fused at tick k: it arrived before the controller's tick k.
                     capture = int(round(s["vision_capture_s"][k] / self.h))
-                    bag.write("/vision/measurement", VisionMeasurement(
-                        capture_tick=capture, position_m=s["vision_m"][k],
-                        status=VisionMeasurement.STATUS_FOUND, confidence=1.0), stamp)
+                    v = VisionMeasurement(x_m=s["vision_m"][k], status=VisionMeasurement.STATUS_FOUND, confidence=1.0)
+                    # Stamped with the capture time on the simulator's clock (from 0).
+                    v.header.stamp = rospy.Time(0, capture * int(round(self.h * 1e9)))
+                    bag.write("/vision/measurement", v, stamp)
                     received += 1
                 bag.write("/command", ForceCommand(tick=k, force_n=force[k]), stamp)
                 bag.write("/state_estimate", StateEstimate(tick=k, z_hat_m=z_hat[k], bias_m=s["offset_hat_m"][k],

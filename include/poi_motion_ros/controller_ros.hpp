@@ -17,13 +17,17 @@
 //             ~machine must match the simulator's: it selects R_v);
 //             ~wall_clock (bool, default false): measure the tick period jitter
 //             and the deadline misses (callback time > h_encoder) on the wall clock;
-//             ~diagnostics_period_s (double in [0, 1e6], default 0.1; 0 = none).
+//             ~diagnostics_period_s (double in [0, 1e6], default 0.1; 0 = none);
+//             ~camera_x_m (double in [-10, 10] m, default 0): the camera's pose, the
+//             world x of the camera frame's origin (its optical axis); a
+//             measurement's world position is camera_x_m + x_m.
 //
 // The controller owns the job: the scenario's dies (their count, pitch and
 // iteration length; never their offsets), placed in order, one per
 // iteration counted on its own ticks (PoiController::start_job).  A
-// measurement is handed to the core on arrival (push_measurement, with its
-// capture time capture_tick * h) and fused at the next tick from its capture
+// measurement is handed to the core on arrival (push_measurement: its world
+// position camera_x_m + x_m, and its capture time k h with k the control
+// period its stamp falls in on the encoder's clock) and fused at the next tick from its capture
 // time, relative to the die the controller was placing then; so a lock-step
 // ROS run equals the single-process run bit for bit.  Lock-step contract with
 // the simulator: before it publishes encoder k it waits until vision/ack has
@@ -108,6 +112,11 @@ class ControllerRos {
   std::uint64_t next_tick_ = 0;        //!< tick the next encoder sample should carry
   std::uint64_t encoder_gaps_ = 0;     //!< ticks run without their encoder sample
   std::uint64_t encoder_stale_ = 0;    //!< old or repeated encoder samples ignored
+  std::uint64_t bad_stamps_ = 0;       //!< measurements whose stamp gives no control period
+  double camera_x_m_ = 0.0;            //!< ~camera_x_m: world x of the camera frame's origin (calibration)
+  bool have_clock_ = false;            //!< the first encoder sample has come
+  std::uint64_t clock_tick_ = 0;       //!< its tick
+  ros::Time clock_stamp_;              //!< and its stamp
 
   std::uint64_t window_start_tick_ = 0;   //!< first tick of the diagnostics window
   std::uint64_t window_fused_start_ = 0;  //!< frames_fused at its start

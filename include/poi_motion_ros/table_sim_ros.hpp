@@ -8,11 +8,13 @@
 //                                                            lock-step requires it)
 //               encoder              poi_motion/EncoderSample one per tick
 //               accelerometer        poi_motion/AccelerometerSample one per tick (~publish_accelerometer)
-//               camera/frame_info    poi_motion/FrameInfo    full machine: right before each frame
-//               camera/image         sensor_msgs/Image       full machine: mono8 ROI, frame_id "camera"
+//               camera/image         sensor_msgs/Image       full machine: mono8 ROI, frame_id "camera",
+//               camera/camera_info   sensor_msgs/CameraInfo  through an image_transport CameraPublisher; its
+//                                                            roi is the ROI's window of the 4096 px sensor
+//               /tf_static           world->camera           the camera's pose (the sensor's centre)
 //               vision/measurement   poi_motion/VisionMeasurement synthetic machine (the vision node's
 //                                    topic), published at the frame's release tick
-//               sim/vision_release   std_msgs/UInt64         full machine: the capture tick of a frame the
+//               sim/vision_release   std_msgs/Time           full machine: the capture stamp of a frame the
 //                                    vision node may now report (the modelled processing delay,
 //                                    tau_vision plus jitter, is the simulation's; lock-step only)
 //               sim/truth            poi_motion/SimTruth     ground truth at the start of every tick and the
@@ -23,7 +25,7 @@
 //               /diagnostics         diagnostic_msgs/DiagnosticArray "poi_motion table_sim" at the end
 //                                    of every die and of the run: ticks, commands missed / stale /
 //                                    non-finite, measurements published / late (WARN when any is > 0)
-//               /tf                  world->table every ~tf_every_n_ticks (1); world->camera, table->die_i every frame
+//               /tf                  world->table every ~tf_every_n_ticks (1), at the encoder's reading
 //   subscribes  command              poi_motion/ForceCommand the controller's answer to encoder k
 //               vision/ack           std_msgs/UInt64         the controller's count of measurements received
 //               recorder/ready       std_msgs/Bool           ~wait_for_recorder: the bag recorder listens
@@ -35,7 +37,7 @@
 // Lock-step protocol, per tick k (the order of run_closed_loop):
 //   1. begin_tick(k); z_true(k) = die position; capture(roi, frame) with
 //      `roi` = ForceCommand(k-1).camera_roi_m (where the controller wants the
-//      camera; 0 at k = 0); a frame (FrameInfo + Image) is published, or the
+//      camera; 0 at k = 0); a frame (Image + CameraInfo) is published, or the
 //      synthetic measurement is held, numbered n = 1, 2, ... in capture order.
 //      Every frame whose release tick (capture + tau_v + jitter) is k is
 //      released: the synthetic measurement is published, the vision node is
@@ -81,6 +83,7 @@
 #include <opencv2/core.hpp>
 #include <std_msgs/Bool.h>
 #include <std_msgs/UInt64.h>
+#include <tf2_ros/static_transform_broadcaster.h>
 #include <tf2_ros/transform_broadcaster.h>
 
 #include "poi_motion/ForceCommand.h"
@@ -120,6 +123,7 @@ struct TableSimStats {
   std::uint64_t measurements_acked = 0;      //!< the controller's count (vision/ack)
   std::uint64_t late_measurements = 0;       //!< written off after ack_timeout_s (lock-step)
   std::uint64_t frames_without_vision = 0;   //!< full machine: frames not published: no vision node was up
+  std::uint64_t frames_off_sensor = 0;       //!< full machine: ROI requested outside the sensor (not taken)
   std::uint64_t ack_waits = 0;               //!< ticks whose encoder had to wait for an ack
   std::uint64_t stale_commands = 0;          //!< commands for another tick than the one in flight
   std::uint64_t missed_commands = 0;         //!< wall-clock mode: ticks without a fresh command
@@ -201,8 +205,10 @@ class TableSimRos {
   void wall_tick(double lateness_s);  //!< wall-clock mode: ends the tick in flight, starts the next
   void note_acked(std::uint64_t count);
   void finish();
-  poi_motion::VisionMeasurement::Ptr publish_frame(const poi_motion::Capture& cap, const ros::Time& stamp);
-  void publish_tf(const poi_motion::Capture* cap, const ros::Time& stamp);
+  //! Publishes the frame (full machine) or makes the synthetic measurement
+  //! (`held`, published at its release); false when no frame could be taken.
+  bool publish_frame(const poi_motion::Capture& cap, const ros::Time& stamp, poi_motion::VisionMeasurement::Ptr* held);
+  void publish_tf(double encoder_m, const ros::Time& stamp);
   void publish_truth(const ros::Time& stamp, bool end_of_run = false);
   void log_table() const;
   ros::Time tick_stamp(std::int64_t k) const;  //!< k h as ros::Time (the machine's time_s())
@@ -216,7 +222,6 @@ class TableSimRos {
   bool use_sim_time_ = false;  //!< /use_sim_time: this node drives /clock
   int ticks_per_die_ = 0;
   std::int64_t total_ticks_ = 0;
-  std::vector<std::string> die_frames_;  //!< "die_1", "die_2", ...
 
   // Simulation state (guarded by mutex_).
   mutable std::mutex mutex_;
@@ -245,11 +250,12 @@ class TableSimRos {
   std::vector<geometry_msgs::TransformStamped> tf_;
 
   // ROS handles, declared last so they go first (no callback outlives the state).
-  ros::Publisher clock_pub_, encoder_pub_, frame_info_pub_, measurement_pub_, truth_pub_;
+  ros::Publisher clock_pub_, encoder_pub_, measurement_pub_, truth_pub_;
   ros::Publisher applied_pub_, diagnostics_pub_, release_pub_, accel_pub_;
   std::unique_ptr<image_transport::ImageTransport> it_;
-  image_transport::Publisher image_pub_;
+  image_transport::CameraPublisher image_pub_;
   std::unique_ptr<tf2_ros::TransformBroadcaster> tf_broadcaster_;
+  std::unique_ptr<tf2_ros::StaticTransformBroadcaster> static_tf_;  //!< world -> camera (the camera's pose)
   ros::Subscriber command_sub_, ack_sub_, recorder_ready_sub_, recorder_closed_sub_,
       vision_watch_sub_, evaluator_ready_sub_, evaluation_done_sub_;
   ros::WallTimer ack_timer_, start_timer_, shutdown_timer_, pace_timer_;

@@ -34,6 +34,7 @@ ControllerRos::ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_
     : nh_(nh), pnh_(pnh), ctl_(sc.controller_params()), h_encoder_s_(sc.h_encoder_s) {
   ctl_.start_job(sc.die_nominals_m());  // the scenario's dies, in order
   wall_clock_ = optional_param(pnh_, "wall_clock", false, "a bool");
+  camera_x_m_ = optional_param(pnh_, "camera_x_m", 0.0, "a number of metres", -10.0, 10.0);
   const double diag_period_s = optional_param(pnh_, "diagnostics_period_s", 0.1, "a number of seconds", 0.0, 1e6);
   const long long diag_ticks = diag_period_s > 0.0 ? std::max(1LL, std::llround(diag_period_s / h_encoder_s_)) : 0;
   diagnostics_ticks_ = static_cast<std::uint64_t>(diag_ticks);
@@ -100,10 +101,19 @@ void ControllerRos::on_encoder(const poi_motion::EncoderSampleConstPtr& msg) {
 
 std::uint64_t ControllerRos::handle_measurement(const poi_motion::VisionMeasurement& m) {
   ++received_;
-  if (m.status != poi_motion::VisionMeasurement::STATUS_FOUND || !std::isfinite(m.position_m)) return received_;
-  // Exactly run_closed_loop's capture time t = k * h; the core takes the die
-  // the controller was placing at that tick.
-  ctl_.push_measurement(static_cast<double>(m.capture_tick) * h_encoder_s_, m.position_m);
+  if (m.status != poi_motion::VisionMeasurement::STATUS_FOUND || !std::isfinite(m.x_m)) return received_;
+  // The control period the capture falls in, from the stamps: the encoder's
+  // clock (its first sample's tick and stamp) and h.
+  const double since_s = have_clock_ ? (m.header.stamp - clock_stamp_).toSec() : m.header.stamp.toSec();
+  const double ticks = std::round(since_s / h_encoder_s_);
+  if (!std::isfinite(ticks) || std::fabs(ticks) > 1e15) {
+    ++bad_stamps_;
+    return received_;
+  }
+  const std::int64_t k = static_cast<std::int64_t>(have_clock_ ? clock_tick_ : 0) + static_cast<std::int64_t>(ticks);
+  // Exactly run_closed_loop's capture time t = k * h and world position; the
+  // core takes the die the controller was placing at that tick.
+  ctl_.push_measurement(static_cast<double>(k) * h_encoder_s_, camera_x_m_ + m.x_m);
   return received_;
 }
 
@@ -116,6 +126,11 @@ void ControllerRos::handle_encoder(const poi_motion::EncoderSample& e, Clock::ti
     return;
   }
   if (wall_clock_) record_period(arrival);
+  if (!have_clock_) {
+    have_clock_ = true;
+    clock_tick_ = e.tick;
+    clock_stamp_ = e.header.stamp;
+  }
   if (e.tick > next_tick_) {
     ROS_WARN_THROTTLE(1.0, "controller: encoder ticks %llu..%llu missing: run encoder-less",
                       static_cast<unsigned long long>(next_tick_), static_cast<unsigned long long>(e.tick - 1));
@@ -224,6 +239,7 @@ void ControllerRos::publish_diagnostics(std::uint64_t k) {
   st.values.push_back(diag_kv("mode", std::to_string(d.mode)));
   st.values.push_back(diag_kv("encoder gaps", std::to_string(encoder_gaps_)));
   st.values.push_back(diag_kv("encoder stale", std::to_string(encoder_stale_)));
+  st.values.push_back(diag_kv("measurements with a bad stamp", bad_stamps_));
   if (wall_clock_) {
     periods_scratch_s_.assign(periods_s_.begin(), periods_s_.begin() + static_cast<std::ptrdiff_t>(period_count_));
     for (double& p : periods_scratch_s_) p = std::abs(p - h_encoder_s_);

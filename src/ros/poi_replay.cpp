@@ -205,9 +205,11 @@ ReplayResult replay(const Scenario& sc, const Recording& rec) {
     if (kk > 0 && kk % N == 0 && kk / N < static_cast<std::int64_t>(nominal.size())) kf.start_new_die();
     for (; next < rec.vision.size() && next < rec.received[k]; ++next) {
       const poi_motion::VisionMeasurement& m = rec.vision[next];
-      if (m.status != poi_motion::VisionMeasurement::STATUS_FOUND || !std::isfinite(m.position_m)) continue;
-      const std::int64_t c = static_cast<std::int64_t>(m.capture_tick);
-      kf.push_vision(VisionSample{static_cast<double>(m.capture_tick) * h, m.position_m - d_nom_at(c)});
+      if (m.status != poi_motion::VisionMeasurement::STATUS_FOUND || !std::isfinite(m.x_m)) continue;
+      // As the controller does: the control period of the capture stamp (the
+      // simulator's clock starts at 0), the camera at world x 0.
+      const std::int64_t c = std::llround(m.header.stamp.toSec() / h);
+      kf.push_vision(VisionSample{static_cast<double>(c) * h, (0.0 + m.x_m) - d_nom_at(c)});
     }
     kf.tick(u_prev, e.position_m);
     const EstimatorDiagnostics& d = kf.diagnostics();

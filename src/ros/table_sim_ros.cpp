@@ -11,12 +11,13 @@
 #include <cv_bridge/cv_bridge.h>
 #include <diagnostic_msgs/DiagnosticArray.h>
 #include <rosgraph_msgs/Clock.h>
+#include <sensor_msgs/CameraInfo.h>
 #include <sensor_msgs/image_encodings.h>
+#include <std_msgs/Time.h>
 
 #include "poi_motion/AppliedForce.h"
 #include "poi_motion/AccelerometerSample.h"
 #include "poi_motion/EncoderSample.h"
-#include "poi_motion/FrameInfo.h"
 #include "poi_motion/SimTruth.h"
 #include "poi_motion/validation.hpp"
 #include "poi_motion_ros/diagnostics.hpp"
@@ -35,7 +36,11 @@ constexpr std::size_t kQueue = 1000;        // nothing is dropped at 8 kHz in lo
 constexpr double kStartPollS = 0.01;        // peer check while waiting for tick 0
 constexpr double kShutdownGraceS = 0.5;     // lets the last messages leave before shutdown
 constexpr double kWarnEveryS = 2.0;         // wall-time log throttle (the sim clock may stand still)
-constexpr int kNeighbourDies = 3;           // die_i frames published around the die under the camera
+// The camera's sensor, of which the ROI is a window (CameraInfo.roi): its
+// optical axis, the sensor's centre, is the "camera" frame's origin, at world
+// x = kCameraX (its pose, on /tf_static).
+constexpr std::uint32_t kSensorPx = 4096;
+constexpr double kCameraX = 0.0;
 
 const char* const kWorldFrame = "world";
 const char* const kTableFrame = "table";
@@ -111,19 +116,18 @@ TableSimRos::TableSimRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh
   ticks_per_die_ = sc_.ticks_per_iteration();
   total_ticks_ = sc_.total_ticks();
   in_flight_.reserve(64);
-  tf_.reserve(2 + 2 * kNeighbourDies + 1);
-  die_frames_.reserve(sc_.offsets_m.size());
-  for (std::size_t i = 0; i < sc_.offsets_m.size(); ++i) die_frames_.push_back("die_" + std::to_string(i + 1));
+  tf_.reserve(1);
 
   const ros::TransportHints hints = ros::TransportHints().tcpNoDelay();
   if (use_sim_time_) clock_pub_ = nh_.advertise<rosgraph_msgs::Clock>("/clock", kQueue);
   encoder_pub_ = nh_.advertise<poi_motion::EncoderSample>("encoder", kQueue);
   if (opt_.publish_accelerometer) accel_pub_ = nh_.advertise<poi_motion::AccelerometerSample>("accelerometer", kQueue);
   if (full_) {
-    frame_info_pub_ = nh_.advertise<poi_motion::FrameInfo>("camera/frame_info", kQueue);
-    release_pub_ = nh_.advertise<std_msgs::UInt64>("sim/vision_release", kQueue);
+    release_pub_ = nh_.advertise<std_msgs::Time>("sim/vision_release", kQueue);
     it_ = std::make_unique<image_transport::ImageTransport>(nh_);
-    image_pub_ = it_->advertise("camera/image", kQueue);
+    image_pub_ = it_->advertiseCamera("camera/image", kQueue);
+    static_tf_ = std::make_unique<tf2_ros::StaticTransformBroadcaster>();
+    static_tf_->sendTransform(transform_x(ros::Time(0.0), kWorldFrame, kCameraFrame, kCameraX));
     // Only to see whether a vision node is up (it publishes vision/measurement):
     // a frame nobody will localise is not waited for.
     vision_watch_sub_ = nh_.subscribe("vision/measurement", kQueue, &TableSimRos::on_vision_measurement, this, hints);
@@ -281,8 +285,6 @@ TableSimRos::Peers TableSimRos::peers() const {
   bool measurements = true;
   if (full_) {
     measurements = need(image_pub_.getNumSubscribers() > 0, "a subscriber of camera/image (the vision node)");
-    measurements = need(frame_info_pub_.getNumSubscribers() > 0,
-                        "a subscriber of camera/frame_info (the vision node)") && measurements;
     measurements = need(vision_watch_sub_.getNumPublishers() > 0,
                         "a publisher of vision/measurement (the vision node)") && measurements;
     measurements = need(release_pub_.getNumSubscribers() > 0,
@@ -365,9 +367,11 @@ void TableSimRos::begin_tick(std::int64_t k) {
     // diagnostics.  Only published frames are numbered, so the controller's
     // count of measurements stays comparable when a vision node comes back.
     const bool vision_up = !full_ || vision_watch_sub_.getNumPublishers() > 0;
+    poi_motion::VisionMeasurement::Ptr held;
     if (vision_up) {
-      in_flight_.push_back({++stats_.measurements_published, cap.release_tick, cap.capture_tick,
-                            publish_frame(cap, stamp)});
+      if (publish_frame(cap, stamp, &held)) {
+        in_flight_.push_back({++stats_.measurements_published, cap.release_tick, cap.capture_tick, held});
+      }
     } else {
       ++stats_.frames_without_vision;
     }
@@ -387,8 +391,8 @@ void TableSimRos::begin_tick(std::int64_t k) {
       if (it->synthetic) {
         measurement_pub_.publish(it->synthetic);
       } else {
-        auto r = boost::make_shared<std_msgs::UInt64>();
-        r->data = static_cast<std::uint64_t>(it->capture_tick);
+        auto r = boost::make_shared<std_msgs::Time>();
+        r->data = tick_stamp(it->capture_tick);
         release_pub_.publish(r);
       }
       it = in_flight_.erase(it);
@@ -396,7 +400,6 @@ void TableSimRos::begin_tick(std::int64_t k) {
       ++it;
     }
   }
-  publish_tf(cap.captured ? &cap : nullptr, stamp);
   publish_truth(stamp);
   phase_ = Phase::kWaitingForAck;
 }
@@ -450,6 +453,7 @@ void TableSimRos::publish_encoder(const ros::Time& clock) {
   // The accelerometer has a random stream of its own, which run_closed_loop
   // draws only when it records a series (poi_run --json does not): off by default.
   encoder_pub_.publish(e);
+  publish_tf(e->position_m, e->header.stamp);
   if (opt_.publish_accelerometer) {
     auto a = boost::make_shared<poi_motion::AccelerometerSample>();
     a->header.stamp = e->header.stamp;
@@ -614,49 +618,57 @@ void TableSimRos::finish() {
 // ---------------------------------------------------------------------------
 // Output.
 
-poi_motion::VisionMeasurement::Ptr TableSimRos::publish_frame(const poi_motion::Capture& cap,
-                                                              const ros::Time& stamp) {
+bool TableSimRos::publish_frame(const poi_motion::Capture& cap, const ros::Time& stamp,
+                                poi_motion::VisionMeasurement::Ptr* held) {
   if (full_) {
-    auto info = boost::make_shared<poi_motion::FrameInfo>();
+    // The ROI as a window of the sensor: its centre pixel n = roi_center / p
+    // from the optical axis (whole pixels: the machine placed it so).
+    const double p = sc_.camera.pixel_m;
+    const long long n = std::llround((cap.roi_center_m - kCameraX) / p);
+    const long long w = sc_.camera.width_px, hgt = sc_.camera.height_px;
+    const long long x_offset = n + static_cast<long long>(kSensorPx / 2) - w / 2;
+    if (x_offset < 0 || x_offset + w > static_cast<long long>(kSensorPx)) {
+      ++stats_.frames_off_sensor;
+      return false;
+    }
+    auto info = boost::make_shared<sensor_msgs::CameraInfo>();
     info->header.stamp = stamp;
     info->header.frame_id = kCameraFrame;
-    info->capture_tick = static_cast<std::uint64_t>(cap.capture_tick);
-    info->roi_center_m = cap.roi_center_m;
-    frame_info_pub_.publish(info);
+    info->width = kSensorPx;
+    info->height = kSensorPx;
+    info->distortion_model = "plumb_bob";
+    info->D.assign(5, 0.0);
+    info->K = {1.0, 0.0, 0.5 * kSensorPx, 0.0, 1.0, 0.5 * kSensorPx, 0.0, 0.0, 1.0};
+    info->R = {1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0};
+    info->P = {1.0, 0.0, 0.5 * kSensorPx, 0.0, 0.0, 1.0, 0.5 * kSensorPx, 0.0, 0.0, 0.0, 1.0, 0.0};
+    info->roi.x_offset = static_cast<std::uint32_t>(x_offset);
+    info->roi.y_offset = static_cast<std::uint32_t>(kSensorPx / 2 - hgt / 2);
+    info->roi.width = static_cast<std::uint32_t>(w);
+    info->roi.height = static_cast<std::uint32_t>(hgt);
     std_msgs::Header h;
     h.stamp = stamp;
     h.frame_id = kCameraFrame;
-    image_pub_.publish(cv_bridge::CvImage(h, sensor_msgs::image_encodings::MONO8, frame_).toImageMsg());
-    return nullptr;
+    image_pub_.publish(*cv_bridge::CvImage(h, sensor_msgs::image_encodings::MONO8, frame_).toImageMsg(), *info);
+    return true;
   }
   auto d = boost::make_shared<poi_motion::VisionMeasurement>();
   d->header.stamp = stamp;
   d->header.frame_id = kCameraFrame;
-  d->capture_tick = static_cast<std::uint64_t>(cap.capture_tick);
-  d->position_m = cap.synthetic_m;
-  d->x_camera_m = cap.synthetic_m - cap.roi_center_m;  // the synthetic camera frame is the world frame
+  d->x_m = cap.synthetic_m - kCameraX;  // in the camera frame
+  d->sigma_m = sc_.sigma_vision_m;
   d->status = poi_motion::VisionMeasurement::STATUS_FOUND;
   d->confidence = 1.0;
-  return d;  // published at its release tick
+  *held = d;  // published at its release tick
+  return true;
 }
 
-void TableSimRos::publish_tf(const poi_motion::Capture* cap, const ros::Time& stamp) {
-  const poi_motion::SimulatedMachine& m = *machine_;
+void TableSimRos::publish_tf(double encoder_m, const ros::Time& stamp) {
+  // What the machine knows: the table where its encoder says it is (the
+  // dies' true places are ground truth, on sim/truth only).
+  if (k_ % opt_.tf_every_n_ticks != 0) return;
   tf_.clear();
-  const double x_table = m.table_position_m();
-  if (cap || k_ % opt_.tf_every_n_ticks == 0) tf_.push_back(transform_x(stamp, kWorldFrame, kTableFrame, x_table));
-  if (cap) {
-    // The camera frame's origin is the ROI centre (it moves with the ROI);
-    // the dies near the camera at their true places (slips, drift, vibration).
-    tf_.push_back(transform_x(stamp, kWorldFrame, kCameraFrame, cap->roi_center_m));
-    const int n = static_cast<int>(die_frames_.size());
-    const double t = m.time_s();
-    for (int j = std::max(0, cap->die - kNeighbourDies); j <= std::min(n - 1, cap->die + kNeighbourDies); ++j) {
-      tf_.push_back(transform_x(stamp, kTableFrame, die_frames_[static_cast<std::size_t>(j)],
-                                m.die_position_m(j, t) - x_table));
-    }
-  }
-  if (!tf_.empty()) tf_broadcaster_->sendTransform(tf_);
+  tf_.push_back(transform_x(stamp, kWorldFrame, kTableFrame, encoder_m));
+  tf_broadcaster_->sendTransform(tf_);
 }
 
 void TableSimRos::publish_truth(const ros::Time& stamp, bool end_of_run) {

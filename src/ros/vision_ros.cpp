@@ -35,7 +35,8 @@ VisionRos::VisionRos(ros::NodeHandle nh, ros::NodeHandle pnh)
     : VisionRos(nh, pnh, load_scenario_from_params(pnh)) {}
 
 VisionRos::VisionRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_motion::Scenario& sc)
-    : nh_(nh), pnh_(pnh), localizer_(sc.localizer), h_encoder_s_(sc.h_encoder_s), it_(nh) {
+    : nh_(nh), pnh_(pnh), localizer_(sc.localizer), pixel_m_(sc.camera.pixel_m), sigma_m_(sc.localizer_sigma_m),
+      it_(nh) {
   const std::string mode = optional_param<std::string>(pnh_, "processing_delay_mode", "sim", "a string");
   if (mode == "sim") {
     delay_mode_ = DelayMode::kSim;
@@ -54,18 +55,17 @@ VisionRos::VisionRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_motion::
   }
   // Lock-step: every message is waited for, so Nagle's algorithm would only add delay.
   const ros::TransportHints hints = ros::TransportHints().tcpNoDelay();
-  info_sub_ = nh_.subscribe("camera/frame_info", 100, &VisionRos::on_frame_info, this, hints);
   if (delay_mode_ == DelayMode::kSim) {
     release_sub_ = nh_.subscribe("sim/vision_release", 1000, &VisionRos::on_release, this, hints);
   }
-  image_sub_ = it_.subscribe("camera/image", 100, &VisionRos::on_image, this,
-                             image_transport::TransportHints("raw", hints, pnh_));
-  // vision/measurement is advertised once both camera topics are connected:
-  // the simulator takes that publisher as "a vision node is up" and from then
-  // on waits for every frame, so none may go unseen.
+  camera_sub_ = it_.subscribeCamera("camera/image", 100, &VisionRos::on_image, this,
+                                    image_transport::TransportHints("raw", hints, pnh_));
+  // vision/measurement is advertised once the camera is connected: the
+  // simulator takes that publisher as "a vision node is up" and from then on
+  // waits for every frame, so none may go unseen.
   advertise_timer_ = nh_.createWallTimer(ros::WallDuration(kAdvertisePollS), &VisionRos::on_advertise_poll, this);
   ROS_INFO("vision: localiser %s, pixel %.3g um, delay mode %s", localizer_.params().subpixel ? "sub-pixel" : "pixel",
-           localizer_.params().pixel_m * 1e6, mode.c_str());
+           pixel_m_ * 1e6, mode.c_str());
 }
 
 std::uint64_t VisionRos::frames_processed() const {
@@ -80,78 +80,51 @@ std::uint64_t VisionRos::frames_unmatched() const {
 
 VisionRos::~VisionRos() {
   advertise_timer_.stop();
-  info_sub_.shutdown();
-  image_sub_.shutdown();
+  camera_sub_.shutdown();
+  release_sub_.shutdown();
 }
 
 void VisionRos::on_advertise_poll(const ros::WallTimerEvent&) {
   std::lock_guard<std::mutex> lock(mutex_);
-  if (measurement_pub_ || info_sub_.getNumPublishers() == 0 || image_sub_.getNumPublishers() == 0) return;
+  if (measurement_pub_ || camera_sub_.getNumPublishers() == 0) return;
   measurement_pub_ = nh_.advertise<Msg>("vision/measurement", 100);
   advertise_timer_.stop();
   ROS_INFO("vision: connected to the camera; publishing vision/measurement");
 }
 
-void VisionRos::on_frame_info(const poi_motion::FrameInfoConstPtr& info) {
+void VisionRos::on_image(const sensor_msgs::ImageConstPtr& image, const sensor_msgs::CameraInfoConstPtr& info) {
   std::lock_guard<std::mutex> lock(mutex_);
-  const auto it = images_.find(info->header.stamp);
-  if (it != images_.end()) {
-    const auto waiting = it->second;
-    images_.erase(it);
-    process(waiting.first, *info, waiting.second);
-    return;
-  }
-  if (infos_.size() >= kMaxWaiting) {
-    ++unmatched_;
-    ROS_WARN_THROTTLE(1.0, "vision: frame info of t = %.6f s never got its image; dropped",
-                      infos_.begin()->first.toSec());
-    infos_.erase(infos_.begin());
-  }
-  infos_.emplace(info->header.stamp, *info);
-}
-
-void VisionRos::on_image(const sensor_msgs::ImageConstPtr& image) {
-  const ros::Time arrival = delay_mode_ == DelayMode::kWall ? ros::Time::now() : ros::Time();
-  std::lock_guard<std::mutex> lock(mutex_);
-  const auto it = infos_.find(image->header.stamp);
-  if (it != infos_.end()) {
-    const poi_motion::FrameInfo info = it->second;
-    infos_.erase(it);
-    process(image, info, arrival);
-    return;
-  }
-  if (images_.size() >= kMaxWaiting) {
-    ++unmatched_;
-    ROS_WARN_THROTTLE(1.0, "vision: image of t = %.6f s has no frame info (capture tick unknown); dropped",
-                      images_.begin()->first.toSec());
-    images_.erase(images_.begin());
-  }
-  images_.emplace(image->header.stamp, std::make_pair(image, arrival));
-}
-
-void VisionRos::process(const sensor_msgs::ImageConstPtr& image, const poi_motion::FrameInfo& info,
-                        const ros::Time& arrival) {
   const auto t0 = std::chrono::steady_clock::now();
   poi_motion::DieMeasurement m;  // kNoDie by default; kBadImage below if the image cannot be read
+  // Where the image lies on the sensor: roi.width 0 means the whole sensor.
+  const bool whole = info->roi.width == 0;
+  const double roi_x = whole ? 0.0 : static_cast<double>(info->roi.x_offset);
+  const double roi_w = whole ? static_cast<double>(info->width) : static_cast<double>(info->roi.width);
+  const bool info_fits = info->width > 0 && (whole || (info->roi.x_offset + info->roi.width <= info->width &&
+                                                        info->roi.width == image->width));
   try {
+    if (!info_fits) throw cv_bridge::Exception("camera_info does not describe this image");
     // Shares the message's buffer when it is mono8 already (the simulator's).
     const cv_bridge::CvImageConstPtr cv = cv_bridge::toCvShare(image, sensor_msgs::image_encodings::MONO8);
     m = localizer_.locate(cv->image);
   } catch (const cv_bridge::Exception& e) {
-    ROS_WARN_THROTTLE(1.0, "vision: image of t = %.6f s (encoding '%s') unreadable: %s", image->header.stamp.toSec(),
-                      image->encoding.c_str(), e.what());
+    if (!info_fits) ++bad_info_;
+    ROS_WARN_THROTTLE(1.0, "vision: image of t = %.6f s (encoding '%s', %ux%u, sensor %u px, roi %u+%u) unusable: %s",
+                      image->header.stamp.toSec(), image->encoding.c_str(), image->width, image->height, info->width,
+                      info->roi.x_offset, info->roi.width, e.what());
     m = poi_motion::DieMeasurement{};
     m.status = DieStatus::kBadImage;
   }
   const double processing_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
-  (void)arrival;
   auto out = boost::make_shared<Msg>();
-  out->header.stamp = info.header.stamp;
-  out->header.frame_id = "camera";
-  out->capture_tick = info.capture_tick;
-  out->x_camera_m = m.x_m;
-  out->position_m = info.roi_center_m + m.x_m;
+  out->header.stamp = image->header.stamp;
+  out->header.frame_id = info->header.frame_id.empty() ? image->header.frame_id : info->header.frame_id;
+  // From the optical axis (the sensor's centre): the ROI centre's pixel
+  // offset, whole pixels, then the die within the ROI.
+  const double roi_center_px = roi_x + std::floor(0.5 * roi_w) - std::floor(0.5 * static_cast<double>(info->width));
+  out->x_m = roi_center_px * pixel_m_ + m.x_m;
+  out->sigma_m = sigma_m_;
   out->status = static_cast<std::uint8_t>(m.status);
   out->confidence = m.confidence;
   deliver(out);
@@ -171,7 +144,7 @@ void VisionRos::deliver(const poi_motion::VisionMeasurement::Ptr& out) {
     return;
   }
   if (delay_mode_ == DelayMode::kSim) {
-    const auto early = released_early_.find(out->capture_tick);
+    const auto early = released_early_.find(out->header.stamp);
     if (early == released_early_.end()) {
       if (finished_.size() >= kMaxWaiting) {
         ++unmatched_;
@@ -179,7 +152,7 @@ void VisionRos::deliver(const poi_motion::VisionMeasurement::Ptr& out) {
                           finished_.size());
         finished_.erase(finished_.begin());
       }
-      finished_[out->capture_tick] = out;
+      finished_[out->header.stamp] = out;
       return;
     }
     released_early_.erase(early);
@@ -187,7 +160,7 @@ void VisionRos::deliver(const poi_motion::VisionMeasurement::Ptr& out) {
   measurement_pub_.publish(out);
 }
 
-void VisionRos::on_release(const std_msgs::UInt64ConstPtr& msg) {
+void VisionRos::on_release(const std_msgs::TimeConstPtr& msg) {
   std::lock_guard<std::mutex> lock(mutex_);
   const auto it = finished_.find(msg->data);
   if (it != finished_.end()) {
@@ -224,6 +197,7 @@ void VisionRos::publish_diagnostics() {
   st.values.push_back(diag_kv("frames", std::to_string(processed_)));
   for (std::size_t i = 0; i < kStatusCount; ++i) st.values.push_back(diag_kv(kNames[i], std::to_string(status_counts_[i])));
   st.values.push_back(diag_kv("frames unmatched", std::to_string(unmatched_)));
+  st.values.push_back(diag_kv("frames with an unfitting camera_info", bad_info_));
   st.values.push_back(diag_kv("releases of unknown frames", releases_unknown_));
   st.values.push_back(diag_kv("latency p50 [ms]", diag_number(p50 * 1e3)));
   st.values.push_back(diag_kv("latency p99 [ms]", diag_number(p99 * 1e3)));
