@@ -11,12 +11,14 @@ option(POI_MOTION_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
 # catkin describes the package to ROS and builds the wrapper; the core
 # library below never links it.
 set(POI_ROS_COMPONENTS roscpp std_msgs sensor_msgs diagnostic_msgs rosgraph_msgs nodelet tf2_ros cv_bridge
+    actionlib actionlib_msgs
     image_transport rosbag topic_tools)
 find_package(catkin REQUIRED COMPONENTS message_generation ${POI_ROS_COMPONENTS})
 add_message_files(FILES
   SimTruth.msg ControllerTask.msg AccelerometerSample.msg EncoderSample.msg VisionMeasurement.msg ForceCommand.msg StateEstimate.msg TrialSummary.msg
   TrialSample.msg TrialData.msg FeedforwardParams.msg LearningSummary.msg AppliedForce.msg)
-generate_messages(DEPENDENCIES std_msgs sensor_msgs)
+add_action_files(FILES PlaceDies.action)
+generate_messages(DEPENDENCIES std_msgs sensor_msgs actionlib_msgs)
 catkin_package(
   INCLUDE_DIRS include
   LIBRARIES poi_motion_core poi_motion_sim poi_motion_ros
@@ -123,7 +125,7 @@ install(TARGETS poi_motion_ros
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION})
 install(FILES nodelet_plugins.xml DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
 install(DIRECTORY launch/ DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION}/launch)
-install(PROGRAMS scripts/ros_learning_report.py scripts/bench_ros_loop.py DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+install(PROGRAMS scripts/send_job.py scripts/ros_learning_report.py scripts/bench_ros_loop.py DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 install(FILES scripts/poi_motion_msgs.py DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 
 # Single-process closed-loop runner.

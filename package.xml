@@ -26,6 +26,8 @@
   <depend>image_transport</depend>
   <depend>rosbag</depend>
   <depend>topic_tools</depend>
+  <depend>actionlib</depend>
+  <depend>actionlib_msgs</depend>
   <exec_depend>rospy</exec_depend>
   <exec_depend>roslaunch</exec_depend>
   <test_depend>rostest</test_depend>

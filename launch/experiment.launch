@@ -84,6 +84,7 @@
         <param name="fusion" value="$(arg fusion)"/>
         <param name="bias" value="$(arg bias)"/>
         <param name="wall_clock" value="$(eval not sim_time)"/>
+        <param name="job" value="goal"/>
       </node>
     </group>
 
@@ -123,8 +124,14 @@
         <param name="fusion" value="$(arg fusion)"/>
         <param name="bias" value="$(arg bias)"/>
         <param name="wall_clock" value="$(eval not sim_time)"/>
+        <param name="job" value="goal"/>
       </node>
     </group>
 
+    <!-- The job: the scenario's dies (their layout, not their offsets), sent to
+         the controller as an action goal; the simulator starts when it is in. -->
+    <node pkg="poi_motion" type="send_job.py" name="send_job" output="screen">
+      <param name="scenario_file" value="$(arg scenario)"/>
+    </node>
   </group>
 </launch>

@@ -124,6 +124,10 @@ class Pipeline(unittest.TestCase):
         cls.bag = rospy.get_param("~bag")
         cls.tmp = tempfile.TemporaryDirectory()
         rows = []
+        from poi_motion.msg import PlaceDiesActionResult
+        cls.action_results = []
+        rospy.Subscriber("/controller/place_dies/result", PlaceDiesActionResult, cls.action_results.append,
+                         queue_size=10)
         rospy.Subscriber("/sim/trial_summary", TrialSummary, rows.append, queue_size=100)
         timeout = rospy.get_param("~timeout_s", 200.0)
         t0 = time.time()
@@ -307,6 +311,31 @@ class Pipeline(unittest.TestCase):
                 for a, b in zip(zt, zh):
                     total += abs(a - b)
                 self.assertEqual(total / len(ticks), m.mae_m, "die %d: MAE recomputed from the %s" % (m.die, name))
+
+    def test_job_came_as_a_goal_and_its_result_is_the_controllers_view(self):
+        """The launch sent the scenario's dies as an action goal; the result
+        has one entry per die: the estimated end error (z_hat - target at the
+        die's last tick, the poi_run series' value), a finite sigma and the
+        frames fused."""
+        deadline = time.time() + 30
+        while not self.action_results and time.time() < deadline:
+            time.sleep(0.05)
+        self.assertTrue(self.action_results, "no controller/place_dies result")
+        from actionlib_msgs.msg import GoalStatus
+        res = self.action_results[-1]
+        self.assertEqual(res.status.status, GoalStatus.SUCCEEDED, res.status.text)
+        r, s = res.result, self.series
+        n_dies = len(self.summaries)
+        self.assertEqual(r.dies_done, n_dies)
+        self.assertEqual(len(r.end_error_m), n_dies)
+        for i in range(n_dies):
+            last = int(np.flatnonzero(s["die"] == i + 1)[-1])
+            self.assertEqual(r.end_error_m[i], s["z_hat_m"][last] - 220e-6, "die %d" % (i + 1))
+            self.assertTrue(math.isfinite(r.end_sigma_m[i]) and r.end_sigma_m[i] > 0, r.end_sigma_m)
+            self.assertEqual(r.frames_fused[i], self.ref["single"][i]["frames_fused"], "die %d" % (i + 1))
+            self.assertEqual(r.flags[i], "", "die %d" % (i + 1))
+        print("action result: %s" % ", ".join("die %d %+.4f +- %.4f um (%d frames)" % (
+            i + 1, r.end_error_m[i] * 1e6, r.end_sigma_m[i] * 1e6, r.frames_fused[i]) for i in range(n_dies)))
 
     # -- replay --------------------------------------------------------------
 

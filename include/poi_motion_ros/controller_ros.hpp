@@ -11,6 +11,11 @@
 //             command (poi_motion/ForceCommand; the simulator applies it) and state_estimate
 //             (poi_motion/StateEstimate), one each per encoder sample;
 //             controller/task (poi_motion/ControllerTask) when it begins a die of its job;
+// Action      controller/place_dies (poi_motion/PlaceDiesAction): a job as a goal
+//             (the dies' nominal offsets); feedback at every die change (die,
+//             estimate, sigma, mode); the result per die (estimated end error and
+//             its sigma, frames fused, flags); a new goal replaces the running job
+//             from the next tick, a cancel ends it (the die being placed is held).
 //             /diagnostics (diagnostic_msgs/DiagnosticArray) every
 //             ~diagnostics_period_s of simulated time.
 // Parameters  the scenario (~scenario_file, ~machine, ~seed: load_scenario_from_params;
@@ -18,6 +23,10 @@
 //             ~wall_clock (bool, default false): measure the tick period jitter
 //             and the deadline misses (callback time > h_encoder) on the wall clock;
 //             ~diagnostics_period_s (double in [0, 1e6], default 0.1; 0 = none);
+//             ~job ("scenario" or "goal", default "scenario"): the job at start, the
+//             scenario's dies in order, or none until an action goal brings one
+//             (then `command` is advertised only once there is a job, so a
+//             lock-step simulator does not start before);
 //             ~camera_x_m (double in [-10, 10] m, default 0): the camera's pose, the
 //             world x of the camera frame's origin (its optical axis); a
 //             measurement's world position is camera_x_m + x_m.
@@ -50,7 +59,9 @@
 
 #include <poi_motion/VisionMeasurement.h>
 
+#include <actionlib/server/simple_action_server.h>
 #include <poi_motion/EncoderSample.h>
+#include <poi_motion/PlaceDiesAction.h>
 
 #include "poi_motion/experiment/closed_loop.hpp"
 
@@ -105,6 +116,22 @@ class ControllerRos {
   ros::Publisher state_pub_;           //!< state_estimate
   ros::Publisher task_pub_;            //!< controller/task
   int published_die_ = -1;             //!< job die of the last controller/task
+
+  // The job as an action (callbacks on the node's queue: no thread of its own).
+  using ActionServer = actionlib::SimpleActionServer<poi_motion::PlaceDiesAction>;
+  void on_goal();
+  void on_preempt();
+  void advertise_command();
+  //! After each tick: a die of the job ended -> its result entry, feedback; the job done -> the result.
+  void track_job(std::uint64_t k);
+  std::unique_ptr<ActionServer> action_;
+  bool goal_job_ = false;              //!< the job came from a goal (the result goes to it)
+  poi_motion::PlaceDiesResult result_; //!< filled die by die
+  int tracked_die_ = -1;               //!< job die of the previous tick
+  std::uint64_t fused_at_die_start_ = 0, slips_at_die_start_ = 0;
+  double last_error_m_ = 0.0, last_sigma_m_ = 0.0; //!< the previous tick's end error and sigma
+  std::uint64_t last_fused_ = 0, last_slips_ = 0;  //!< and its counts
+  bool last_vision_lost_ = false;
   ros::Publisher diagnostics_pub_;     //!< /diagnostics
 
   mutable std::mutex mutex_;           //!< guards everything below

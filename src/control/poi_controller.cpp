@@ -70,6 +70,15 @@ void PoiController::start_job(const std::vector<double>& die_nominal_m) {
   job_active_ = true;
   job_begin_pending_ = true;
   job_done_ = false;
+  job_stopped_ = false;
+}
+
+void PoiController::stop_job() {
+  if (!job_active_) return;
+  if (job_begin_pending_) job_active_ = false;  // nothing began: no job at all
+  job_begin_pending_ = false;
+  job_stopped_ = true;
+  job_done_ = true;
 }
 
 void PoiController::push_measurement(double capture_time_s, double die_position_m) {
@@ -123,7 +132,7 @@ double PoiController::roi_request_m() const {
   if (job_active_) {
     if (job_begin_pending_) {
       d = job_.front();
-    } else if (iter_k_ >= p_.ticks_per_iteration() && job_next_ < job_.size()) {
+    } else if (iter_k_ >= p_.ticks_per_iteration() && job_next_ < job_.size() && !job_stopped_) {
       d = job_[job_next_];
     }
   }
@@ -172,7 +181,7 @@ double PoiController::tick(double z_encoder_m) {
       job_start_tick_ = ticks_;
       begin_die(job_[job_next_++]);
     } else if (iter_k_ >= p_.ticks_per_iteration()) {
-      if (job_next_ < job_.size()) {
+      if (job_next_ < job_.size() && !job_stopped_) {
         begin_die(job_[job_next_++]);
       } else {
         job_done_ = true;
@@ -217,6 +226,8 @@ double PoiController::tick(double z_encoder_m) {
   }
   ++iter_k_;
   ++ticks_;
+  // The job's last die has had its whole iteration with this tick.
+  if (job_active_ && !job_done_ && job_next_ >= job_.size() && iter_k_ >= p_.ticks_per_iteration()) job_done_ = true;
   return u_;
 }
 

@@ -32,7 +32,11 @@ ControllerRos::ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh)
 
 ControllerRos::ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_motion::Scenario& sc)
     : nh_(nh), pnh_(pnh), ctl_(sc.controller_params()), h_encoder_s_(sc.h_encoder_s) {
-  ctl_.start_job(sc.die_nominals_m());  // the scenario's dies, in order
+  const std::string job = optional_param<std::string>(pnh_, "job", "scenario", "a string");
+  if (job != "scenario" && job != "goal") {
+    throw poi_motion::ConfigError(pnh_.resolveName("job") + " = '" + job + "': must be 'scenario' or 'goal'");
+  }
+  if (job == "scenario") ctl_.start_job(sc.die_nominals_m());  // the scenario's dies, in order
   wall_clock_ = optional_param(pnh_, "wall_clock", false, "a bool");
   camera_x_m_ = optional_param(pnh_, "camera_x_m", 0.0, "a number of metres", -10.0, 10.0);
   const double diag_period_s = optional_param(pnh_, "diagnostics_period_s", 0.1, "a number of seconds", 0.0, 1e6);
@@ -43,7 +47,7 @@ ControllerRos::ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_
     periods_scratch_s_.reserve(kPeriodRing);
   }
 
-  force_pub_ = nh_.advertise<poi_motion::ForceCommand>("command", 100);
+  if (job == "scenario") advertise_command();
   state_pub_ = nh_.advertise<poi_motion::StateEstimate>("state_estimate", 10000);
   task_pub_ = nh_.advertise<poi_motion::ControllerTask>("controller/task", 1000, /*latch=*/true);
   if (diagnostics_ticks_ > 0) diagnostics_pub_ = nh_.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
@@ -57,9 +61,92 @@ ControllerRos::ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_
   // connected to it (it would be lost, and the run would no longer be the
   // single-process one; seen in 1 of 5 node-mode runs).
   ack_poll_timer_ = nh_.createWallTimer(ros::WallDuration(kAckPollS), &ControllerRos::on_ack_poll, this);
+  action_ = std::make_unique<ActionServer>(nh_, "controller/place_dies", false);
+  action_->registerGoalCallback([this] { on_goal(); });
+  action_->registerPreemptCallback([this] { on_preempt(); });
+  action_->start();
   ROS_INFO("controller: %s, h_encoder %.6g ms, fusion %s, bias %s, %s clock", sc.name.c_str(), h_encoder_s_ * 1e3,
            poi_motion::to_string(sc.estimator.fusion), poi_motion::to_string(sc.estimator.bias),
            wall_clock_ ? "wall" : "simulated");
+}
+
+void ControllerRos::advertise_command() {
+  if (!force_pub_) force_pub_ = nh_.advertise<poi_motion::ForceCommand>("command", 100);
+}
+
+void ControllerRos::on_goal() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  const auto goal = action_->acceptNewGoal();
+  try {
+    if (goal->die_nominal_m.size() > 100000) {
+      throw poi_motion::ConfigError("goal.die_nominal_m (length) = " + std::to_string(goal->die_nominal_m.size()) +
+                                    ": must list at most 100000 dies");
+    }
+    ctl_.start_job(goal->die_nominal_m);  // validates: at least one die, every offset finite
+  } catch (const std::exception& e) {
+    ROS_ERROR("controller: job refused: %s", e.what());
+    action_->setAborted(poi_motion::PlaceDiesResult(), e.what());
+    return;
+  }
+  goal_job_ = true;
+  result_ = poi_motion::PlaceDiesResult();
+  tracked_die_ = -1;
+  published_die_ = -1;
+  ROS_INFO("controller: job of %zu dies accepted (controller/place_dies)", goal->die_nominal_m.size());
+  advertise_command();
+}
+
+void ControllerRos::on_preempt() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  ctl_.stop_job();
+  if (goal_job_) {
+    goal_job_ = false;
+    action_->setPreempted(result_, "cancelled after " + std::to_string(result_.dies_done) + " dies");
+  }
+}
+
+void ControllerRos::track_job(std::uint64_t) {
+  const poi_motion::MultiRateKalmanFilter& kf = ctl_.estimator();
+  const int die = ctl_.current_die();
+  // A die's result entry is what the controller believes after its last tick.
+  const auto end_entry = [this]() {
+    if (tracked_die_ < 0 || result_.end_error_m.size() != static_cast<std::size_t>(tracked_die_)) return;
+    result_.end_error_m.push_back(last_error_m_);
+    result_.end_sigma_m.push_back(last_sigma_m_);
+    result_.frames_fused.push_back(static_cast<std::uint32_t>(last_fused_ - fused_at_die_start_));
+    std::string flags;
+    if (last_vision_lost_) flags = "vision lost";
+    if (last_slips_ > slips_at_die_start_) flags += std::string(flags.empty() ? "" : ", ") + "slip";
+    result_.flags.push_back(flags);
+    result_.dies_done = static_cast<std::uint32_t>(result_.end_error_m.size());
+  };
+  if (die != tracked_die_) {
+    end_entry();  // the die tracked until the previous tick ended there
+    tracked_die_ = die;
+    fused_at_die_start_ = last_fused_;
+    slips_at_die_start_ = last_slips_;
+    if (goal_job_ && die >= 0) {
+      poi_motion::PlaceDiesFeedback f;
+      f.die = static_cast<std::uint32_t>(die + 1);
+      f.z_hat_m = ctl_.z_hat_m();
+      f.sigma_m = last_sigma_m_;
+      f.mode = kf.diagnostics().mode;
+      action_->publishFeedback(f);
+    }
+  }
+  const poi_motion::MultiRateKalmanFilter::Mat& P = kf.covariance();
+  last_error_m_ = ctl_.z_hat_m() - ctl_.params().target_m;
+  last_sigma_m_ = std::sqrt(std::max(0.0, P(0, 0) + 2.0 * P(0, 2) + P(2, 2)));  // of x + b
+  last_fused_ = kf.diagnostics().frames_fused;
+  last_slips_ = kf.diagnostics().slip_alarms;
+  last_vision_lost_ = kf.diagnostics().vision_lost;
+  if (ctl_.job_done()) {
+    end_entry();  // the last die ended with this tick (or the job was stopped)
+    if (goal_job_) {
+      goal_job_ = false;
+      action_->setSucceeded(result_, "placed " + std::to_string(result_.dies_done) + " dies");
+    }
+  }
 }
 
 std::uint64_t ControllerRos::measurements_received() const {
@@ -161,6 +248,7 @@ double ControllerRos::step(std::uint64_t k, double z_encoder_m) {
     t->iteration_s = ctl_.params().iteration_s;
     task_pub_.publish(t);
   }
+  track_job(k);
   next_tick_ = k + 1;
   return u;
 }
@@ -174,7 +262,7 @@ void ControllerRos::publish_outputs(const poi_motion::EncoderSample& e, double u
   cmd->tick = e.tick;
   cmd->force_n = u_n;
   cmd->camera_roi_m = ctl_.roi_request_m();
-  force_pub_.publish(cmd);
+  if (force_pub_) force_pub_.publish(cmd);  // no job yet (~job goal): nothing to command
 
   auto st = boost::make_shared<poi_motion::StateEstimate>();
   st->header.stamp = e.header.stamp;

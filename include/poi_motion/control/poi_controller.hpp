@@ -56,6 +56,10 @@ class PoiController {
   //! non-finite entry.
   void start_job(const std::vector<double>& die_nominal_m);
 
+  //! Real-time safe.  Ends the job early: no further die begins; the die
+  //! being placed stays under control on its target.  job_done() turns true.
+  void stop_job();
+
   //! Not real-time safe (learns).  Begins a die by hand (no job): the ILC
   //! learns from the iteration just finished, the estimator re-opens its
   //! bias, and the next tick() plans the move.
@@ -131,7 +135,7 @@ class PoiController {
   };
   std::vector<double> job_;
   std::size_t job_next_ = 0;        //!< next die of the job to begin
-  bool job_active_ = false, job_begin_pending_ = false, job_done_ = false;
+  bool job_active_ = false, job_begin_pending_ = false, job_done_ = false, job_stopped_ = false;
   std::int64_t job_start_tick_ = 0; //!< tick at which the job's first die began
   std::array<Inbox, kInbox> inbox_{};
   int inbox_size_ = 0;
