@@ -125,7 +125,7 @@ install(TARGETS poi_motion_ros
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION})
 install(FILES nodelet_plugins.xml DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
 install(DIRECTORY launch/ DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION}/launch)
-install(PROGRAMS scripts/send_job.py scripts/ros_learning_report.py scripts/bench_ros_loop.py DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+install(PROGRAMS scripts/send_job.py scripts/example_machine_driver.py scripts/ros_learning_report.py scripts/bench_ros_loop.py DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 install(FILES scripts/poi_motion_msgs.py DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 
 # Single-process closed-loop runner.
@@ -211,6 +211,7 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
               bag_dir:=${CMAKE_CURRENT_BINARY_DIR}/test_bags
               DEPENDENCIES poi_learn poi_replay wirebonder_sim_node trial_controller_node rbf_ilc_node bag_recorder_node
               poi_motion_ros)
+  add_rostest(test/hardware.test DEPENDENCIES vision_node controller_node poi_motion_ros)
   add_rostest(test/bad_param.test ARGS bin_dir:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}
               DEPENDENCIES table_sim_node vision_node controller_node bag_recorder_node wirebonder_sim_node
               trial_controller_node rbf_ilc_node poi_motion_ros)

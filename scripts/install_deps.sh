@@ -21,7 +21,7 @@ PACKAGES=(
   ros-message-generation ros-message-runtime libstd-msgs-dev libsensor-msgs-dev libdiagnostic-msgs-dev
   libgeometry-msgs-dev libros-rosgraph-msgs-dev python3-roslaunch
   libactionlib-dev libactionlib-msgs-dev ros-actionlib-msgs python3-actionlib python3-actionlib-msgs
-  python3-opencv
+  python3-opencv python3-sensor-msgs
 )
 
 missing=()

@@ -1,7 +1,11 @@
 // ROS wrapper of the fixed-step controller: estimator (multi-rate Kalman
 // filter), PID and ILC feedforward at h_encoder (poi_motion::PoiController).
 //
-// Subscribes  encoder (poi_motion/EncoderSample), one per tick k;
+// Subscribes  encoder (poi_motion/EncoderSample), one per tick k (the default:
+//             fixed size, allocation-free, and its sequence number shows a lost
+//             sample), or with ~encoder_type joint_state: joint_states
+//             (sensor_msgs/JointState, position of ~joint_name or the first joint;
+//             the tick follows from the stamp on the first sample's clock);
 //             vision/measurement (poi_motion/VisionMeasurement).
 // Publishes   vision/ack (std_msgs/UInt64): the number of VisionMeasurement messages
 //             received so far, at once on every one (after it is stored); advertised
@@ -61,6 +65,7 @@
 
 #include <actionlib/server/simple_action_server.h>
 #include <poi_motion/EncoderSample.h>
+#include <sensor_msgs/JointState.h>
 #include <poi_motion/PlaceDiesAction.h>
 
 #include "poi_motion/experiment/closed_loop.hpp"
@@ -89,6 +94,7 @@ class ControllerRos {
   ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_motion::Scenario& sc);
 
   void on_encoder(const poi_motion::EncoderSampleConstPtr& msg);
+  void on_joint_state(const sensor_msgs::JointStateConstPtr& msg);
   void on_measurement(const poi_motion::VisionMeasurementConstPtr& msg);
   //! Hands a FOUND, finite measurement to the core; returns the received count to acknowledge.
   std::uint64_t handle_measurement(const poi_motion::VisionMeasurement& m);
@@ -140,6 +146,8 @@ class ControllerRos {
   std::uint64_t encoder_gaps_ = 0;     //!< ticks run without their encoder sample
   std::uint64_t encoder_stale_ = 0;    //!< old or repeated encoder samples ignored
   std::uint64_t bad_stamps_ = 0;       //!< measurements whose stamp gives no control period
+  std::uint64_t joint_states_refused_ = 0;  //!< joint_states without the axis, or with a stamp before the first
+  std::string joint_name_;             //!< ~joint_name
   double camera_x_m_ = 0.0;            //!< ~camera_x_m: world x of the camera frame's origin (calibration)
   bool have_clock_ = false;            //!< the first encoder sample has come
   std::uint64_t clock_tick_ = 0;       //!< its tick

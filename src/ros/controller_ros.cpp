@@ -32,6 +32,13 @@ ControllerRos::ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh)
 
 ControllerRos::ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_motion::Scenario& sc)
     : nh_(nh), pnh_(pnh), ctl_(sc.controller_params()), h_encoder_s_(sc.h_encoder_s) {
+  const std::string encoder_type = optional_param<std::string>(pnh_, "encoder_type", "sample", "a string");
+  if (encoder_type != "sample" && encoder_type != "joint_state") {
+    throw poi_motion::ConfigError(pnh_.resolveName("encoder_type") + " = '" + encoder_type +
+                                  "': must be 'sample' (poi_motion/EncoderSample on encoder) or 'joint_state' "
+                                  "(sensor_msgs/JointState on joint_states)");
+  }
+  joint_name_ = optional_param<std::string>(pnh_, "joint_name", "", "a string");
   const std::string job = optional_param<std::string>(pnh_, "job", "scenario", "a string");
   if (job != "scenario" && job != "goal") {
     throw poi_motion::ConfigError(pnh_.resolveName("job") + " = '" + job + "': must be 'scenario' or 'goal'");
@@ -54,7 +61,11 @@ ControllerRos::ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_
   // Lock-step: every message is waited for, so Nagle's algorithm would only add delay.
   const ros::TransportHints hints = ros::TransportHints().tcpNoDelay();
   measurement_sub_ = nh_.subscribe("vision/measurement", 1000, &ControllerRos::on_measurement, this, hints);
-  encoder_sub_ = nh_.subscribe("encoder", 1000, &ControllerRos::on_encoder, this, hints);
+  if (encoder_type == "sample") {
+    encoder_sub_ = nh_.subscribe("encoder", 1000, &ControllerRos::on_encoder, this, hints);
+  } else {
+    encoder_sub_ = nh_.subscribe("joint_states", 1000, &ControllerRos::on_joint_state, this, hints);
+  }
   // vision/ack waits for a connected vision/measurement publisher: the
   // simulator takes the ack publisher for "the controller is up", and the
   // first measurement must not leave the vision node before this node is
@@ -184,6 +195,39 @@ void ControllerRos::on_encoder(const poi_motion::EncoderSampleConstPtr& msg) {
     max_callback_s_ = std::max(max_callback_s_, callback_s);
     if (callback_s > h_encoder_s_) ++deadline_misses_;
   }
+}
+
+void ControllerRos::on_joint_state(const sensor_msgs::JointStateConstPtr& msg) {
+  const Clock::time_point arrival = wall_clock_ ? Clock::now() : Clock::time_point{};
+  std::lock_guard<std::mutex> lock(mutex_);
+  // The axis: ~joint_name, or the first joint.
+  std::size_t i = 0;
+  if (!joint_name_.empty()) {
+    i = static_cast<std::size_t>(std::find(msg->name.begin(), msg->name.end(), joint_name_) - msg->name.begin());
+  }
+  if (i >= msg->position.size()) {
+    ++joint_states_refused_;
+    ROS_WARN_THROTTLE(1.0, "controller: joint_states without a position for joint '%s' (%zu names, %zu positions): "
+                      "refused (%llu so far)", joint_name_.c_str(), msg->name.size(), msg->position.size(),
+                      static_cast<unsigned long long>(joint_states_refused_));
+    return;
+  }
+  // JointState has no sequence number: the sample's period follows from its
+  // stamp on the first sample's clock.
+  poi_motion::EncoderSample e;
+  e.header = msg->header;
+  if (!have_clock_) {
+    e.tick = 0;
+  } else {
+    const double ticks = std::round((msg->header.stamp - clock_stamp_).toSec() / h_encoder_s_);
+    if (!(ticks >= 0.0 && ticks < 1e15)) {
+      ++joint_states_refused_;
+      return;
+    }
+    e.tick = clock_tick_ + static_cast<std::uint64_t>(ticks);
+  }
+  e.position_m = msg->position[i];
+  handle_encoder(e, arrival);
 }
 
 std::uint64_t ControllerRos::handle_measurement(const poi_motion::VisionMeasurement& m) {
@@ -328,6 +372,7 @@ void ControllerRos::publish_diagnostics(std::uint64_t k) {
   st.values.push_back(diag_kv("encoder gaps", std::to_string(encoder_gaps_)));
   st.values.push_back(diag_kv("encoder stale", std::to_string(encoder_stale_)));
   st.values.push_back(diag_kv("measurements with a bad stamp", bad_stamps_));
+  st.values.push_back(diag_kv("joint states refused", joint_states_refused_));
   if (wall_clock_) {
     periods_scratch_s_.assign(periods_s_.begin(), periods_s_.begin() + static_cast<std::ptrdiff_t>(period_count_));
     for (double& p : periods_scratch_s_) p = std::abs(p - h_encoder_s_);
