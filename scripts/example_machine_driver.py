@@ -24,6 +24,7 @@ camera.pixel_um), the camera pose (the controller's ~camera_x_m, here 0),
 the sample period (the controller's sensors.h_encoder_ms).
 """
 import math
+import os
 import sys
 import threading
 
@@ -46,6 +47,9 @@ class Machine:
     def __init__(self, offsets_m, seed=7):
         import actionlib
         import cv2
+        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+        from poi_motion_msgs import message_module
+        message_module()  # puts poi_motion.msg on the path
         from poi_motion.msg import ControllerTask, ForceCommand, PlaceDiesAction
         from sensor_msgs.msg import CameraInfo, Image, JointState
         self.cv2, self.Image, self.CameraInfo, self.JointState = cv2, Image, CameraInfo, JointState

@@ -70,8 +70,11 @@ def main():
     client.send_goal(msgs.PlaceDiesGoal(die_nominal_m=nominal), feedback_cb=feedback)
     rospy.loginfo("send_job: %d dies sent", len(nominal))
     if not client.wait_for_result(timeout):
-        rospy.logerr("send_job: no result within %.0f s; cancelling", timeout.to_sec())
-        client.cancel_goal()
+        if rospy.is_shutdown():
+            rospy.loginfo("send_job: shut down before the job's result")
+        else:
+            rospy.logerr("send_job: no result within %.0f s; cancelling", timeout.to_sec())
+            client.cancel_goal()
         return 1
     r = client.get_result()
     state = client.get_state()

@@ -35,18 +35,12 @@ SUBPROCESS_TIMEOUT_S = 120
 
 
 def import_messages():
-    """The generated Python messages live in the devel space beside poi_run;
-    catkin's test environment does not always put them on the path."""
-    try:
-        from poi_motion.msg import TrialSummary  # noqa: F401
-    except ImportError:
-        devel = os.path.dirname(os.path.dirname(os.path.dirname(rospy.get_param("~poi_run"))))
-        sys.path.insert(0, os.path.join(devel, "lib", "python3", "dist-packages"))
-        import importlib
-        import poi_motion  # noqa: F401
-        importlib.reload(poi_motion)
-    from poi_motion.msg import TrialSummary
-    return TrialSummary
+    """The generated Python messages (scripts/poi_motion_msgs.py finds them
+    in the devel space even where catkin's test environment does not put
+    them on the path); returns TrialSummary, and poi_motion.msg imports."""
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "scripts"))
+    from poi_motion_msgs import message_module
+    return message_module().TrialSummary
 
 
 def node_pid(name, caller):
