@@ -61,6 +61,8 @@ class Machine:
         e = expm(a)
         self.F, self.G = e[:2, :2], e[:2, 2]
         self.x = np.zeros(2)
+        self.k = 0         # samples so far (the clock: stamps k h)
+        self.truth = []    # per sample, every die's world x
         self.roi_request = 0.0
         self.commands = {}
         self.cond = threading.Condition()
@@ -107,55 +109,68 @@ class Machine:
         self.info_pub.publish(info)
         self.image_pub.publish(msg)
 
-    def run(self, timeout_s=120.0):
-        """Sends the job, then steps until the controller's result.  Returns
-        (result, state, per-die true end error [m], ticks)."""
+    def step(self):
+        """One sample period: frame (every h_vision), encoder, the command for it, the plant."""
+        stamp = rospy.Time(0, 0) + rospy.Duration(0, self.k * int(round(H * 1e9)))
+        if self.k % FRAME_EVERY == 0:
+            self.frame(stamp)
+        self.truth.append([self.die_position(i) for i in range(len(self.offsets))])
+        js = self.JointState(name=["table"], position=[self.x[0] + self.rng.normal(0.0, ENCODER_NOISE)])
+        js.header.stamp, js.header.frame_id = stamp, "table"
+        self.joint_pub.publish(js)
+        with self.cond:
+            if not self.cond.wait_for(lambda: stamp.to_nsec() in self.commands, timeout=5.0):
+                raise RuntimeError("no command for the sample at %.6f s" % stamp.to_sec())
+            c = self.commands.pop(stamp.to_nsec())
+        f = c.force_n if math.isfinite(c.force_n) else 0.0
+        self.roi_request = c.camera_roi_m if math.isfinite(c.camera_roi_m) else self.roi_request
+        self.x = self.F @ self.x + self.G * f
+        self.k += 1
+
+    def run(self, dies=None, cancel_after_ticks=None, hold_ticks=0, timeout_s=120.0):
+        """Sends a job (`dies`: 0-based dies of the layout, default all), then
+        steps until the controller's result (cancelling the goal after
+        `cancel_after_ticks` if given) and `hold_ticks` more.  Returns
+        (result, state, per job die its true end error [m] or None, ticks).
+        Calls continue the same machine: its plant, clock and camera."""
         from poi_motion.msg import PlaceDiesGoal
-        if not self.action.wait_for_server(rospy.Duration(timeout_s)):
-            raise RuntimeError("no controller/place_dies server")
+        dies = list(range(len(self.offsets))) if dies is None else list(dies)
         t0 = rospy.get_time()
-        while self.joint_pub.get_num_connections() == 0 or self.image_pub.get_num_connections() == 0:
-            if rospy.get_time() - t0 > timeout_s:
-                raise RuntimeError("no controller or vision node subscribed")
-            rospy.sleep(0.01)
-        self.action.send_goal(PlaceDiesGoal(die_nominal_m=self.nominal))
-        # The controller advertises its command once it has the job: wait for
+        if self.k == 0:
+            if not self.action.wait_for_server(rospy.Duration(timeout_s)):
+                raise RuntimeError("no controller/place_dies server")
+            while self.joint_pub.get_num_connections() == 0 or self.image_pub.get_num_connections() == 0:
+                if rospy.get_time() - t0 > timeout_s:
+                    raise RuntimeError("no controller or vision node subscribed")
+                rospy.sleep(0.01)
+        tasks_before = len(self.tasks)
+        self.action.send_goal(PlaceDiesGoal(die_nominal_m=[self.nominal[i] for i in dies]))
+        # The controller advertises its command once it has a job: wait for
         # that connection, or the first commands would go nowhere.
         while self.command_sub.get_num_connections() == 0:
             if rospy.get_time() - t0 > timeout_s:
                 raise RuntimeError("the controller never published command (was the job refused?)")
             rospy.sleep(0.01)
-        truth = []  # (tick, positions of every die)
-        k = 0
+        start, ended = self.k, None
         while not rospy.is_shutdown():
-            stamp = rospy.Time(0, 0) + rospy.Duration(0, k * int(round(H * 1e9)))
-            if k % FRAME_EVERY == 0:
-                self.frame(stamp)
-            truth.append([self.die_position(i) for i in range(len(self.offsets))])
-            js = self.JointState(name=["table"], position=[self.x[0] + self.rng.normal(0.0, ENCODER_NOISE)])
-            js.header.stamp, js.header.frame_id = stamp, "table"
-            self.joint_pub.publish(js)
-            with self.cond:
-                ok = self.cond.wait_for(lambda: stamp.to_nsec() in self.commands, timeout=5.0)
-                if not ok:
-                    raise RuntimeError("no command for the sample at %.6f s" % stamp.to_sec())
-                c = self.commands.pop(stamp.to_nsec())
-            f = c.force_n if math.isfinite(c.force_n) else 0.0
-            self.roi_request = c.camera_roi_m if math.isfinite(c.camera_roi_m) else self.roi_request
-            self.x = self.F @ self.x + self.G * f
-            k += 1
-            if self.action.get_state() not in (0, 1):  # PENDING, ACTIVE: still placing
+            self.step()
+            if cancel_after_ticks is not None and self.k - start == cancel_after_ticks:
+                self.action.cancel_goal()
+            if ended is None and self.action.get_state() not in (0, 1):  # PENDING, ACTIVE: still placing
+                ended = self.k
+            if ended is not None and self.k - ended >= hold_ticks:
                 break
             if rospy.get_time() - t0 > timeout_s:
                 raise RuntimeError("the job did not end within %.0f s" % timeout_s)
-        truth.append([self.die_position(i) for i in range(len(self.offsets))])
-        # The true end error of die i: at the start of the tick after its
-        # iteration (the controller says when it began each die).
+        self.truth.append([self.die_position(i) for i in range(len(self.offsets))])
+        # The true end error of each die the controller began: at the start of
+        # the tick after its iteration (None if the run ended before that).
         errors = []
-        for i, t in enumerate(self.tasks[:len(self.offsets)]):
+        for t in self.tasks[tasks_before:]:
             end = t.tick + int(round(t.iteration_s / H))
-            errors.append(truth[min(end, len(truth) - 1)][i] - t.target_m)
-        return self.action.get_result(), self.action.get_state(), errors, k
+            die = dies[t.die - 1]
+            errors.append(self.truth[end][die] - t.target_m if end < len(self.truth) else None)
+        return self.action.get_result(), self.action.get_state(), errors, self.k - start
 
 
 def main():

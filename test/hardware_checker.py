@@ -20,8 +20,12 @@ OFFSETS_UM = [20.0, 15.0, 10.0, 5.0, 0.0]
 
 
 class Hardware(unittest.TestCase):
-    def test_user_driver_places_every_die_within_1_um(self):
-        m = Machine([v * 1e-6 for v in OFFSETS_UM])
+    @classmethod
+    def setUpClass(cls):
+        cls.machine = Machine([v * 1e-6 for v in OFFSETS_UM])
+
+    def test_1_user_driver_places_every_die_within_1_um(self):
+        m = self.machine
         result, state, errors, ticks = m.run(timeout_s=150.0)
         self.assertEqual(state, 3, "action state %d (3 = succeeded)" % state)  # actionlib GoalStatus.SUCCEEDED
         self.assertEqual(result.dies_done, len(OFFSETS_UM))
@@ -33,6 +37,24 @@ class Hardware(unittest.TestCase):
             self.assertLess(abs(e), 1e-6, "die %d: %.3f um off its target" % (i + 1, e * 1e6))
             self.assertGreater(result.frames_fused[i], 10, "die %d: the camera was not used" % (i + 1))
         print("%d ticks of the driver's plant" % ticks)
+
+    def test_2_another_job_replaces_and_a_cancel_holds_the_die(self):
+        """A second job to the running controller (dies 3, 4, 5 again, without
+        a relaunch), cancelled in its second die: the goal ends preempted with
+        the first die's result; no further die begins; the die being placed is
+        held and still ends on its target (the move it had begun completes)."""
+        m = self.machine
+        ticks_per_die = 400
+        result, state, errors, ticks = m.run(dies=[2, 3, 4], cancel_after_ticks=ticks_per_die + 200,
+                                             hold_ticks=2 * ticks_per_die, timeout_s=150.0)
+        print("second job: state %d, dies done %d, true end errors %s um" % (
+            state, result.dies_done, ", ".join("none" if e is None else "%+.4f" % (e * 1e6) for e in errors)))
+        self.assertEqual(state, 2, "action state %d (2 = preempted)" % state)  # actionlib GoalStatus.PREEMPTED
+        self.assertEqual(result.dies_done, 1)
+        self.assertEqual(len(errors), 2, "after the cancel no die may begin")
+        for i, e in enumerate(errors):
+            self.assertIsNotNone(e)
+            self.assertLess(abs(e), 1e-6, "job 2 die %d: %.3f um off its target" % (i + 1, e * 1e6))
 
 
 if __name__ == "__main__":
