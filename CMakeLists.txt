@@ -77,6 +77,7 @@ add_library(poi_motion_sim
   src/experiment/metrics.cpp
   src/experiment/scenario.cpp
   src/experiment/closed_loop.cpp
+  src/experiment/series.cpp
   src/experiment/simulated_machine.cpp
   src/experiment/flexible_trial.cpp
   src/io/mat_file.cpp

@@ -53,26 +53,35 @@ import numpy as np
 PROG = "poi_report"
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
-# Every series.csv column: unit and description (README.md, "series.csv columns").
-COLUMNS = {
-    "t_s": ("s", "time of the control tick from the run start"),
-    "die": ("-", "index of the die under the camera (1-based)"),
-    "z_true_m": ("m", "true position of the die under the camera (table frame)"),
-    "z_hat_m": ("m", "estimated die position (the controlled variable)"),
-    "z_encoder_die_m": ("m", "the encoder's view of the die: table position plus the die's nominal offset"),
-    "vision_m": ("m", "camera measurement of the die, at its release tick (NaN: no frame released)"),
-    "vision_capture_s": ("s", "capture time of that frame (NaN: no frame released)"),
-    "r_m": ("m", "position reference of the die"),
-    "u_n": ("N", "total force command (feedback + feedforward)"),
-    "ff_n": ("N", "feedforward force (basis-function ILC)"),
-    "offset_hat_m": ("m", "estimated die offset (die position minus table position and nominal offset)"),
-    "offset_sigma_m": ("m", "predicted standard deviation of the offset estimate"),
-    "acc_poi_m_per_s2": ("m/s^2", "accelerometer at the point of interest, with its noise"),
-    "innovation_m": ("m", "innovation of the frame processed in this tick, fused or gated (NaN: none)"),
-    "innovation_sigma_m": ("m", "predicted standard deviation of that innovation (NaN: none)"),
-    "nis": ("-", "normalised innovation squared of that frame (chi-square(1) if consistent; NaN: none)"),
-    "mode": ("-", "the seed's mode of the tick: 1 encoder only, 2 frame in processing, 3 frame arrives"),
-}
+# Every series column's unit and description: poi_run's own schema
+# (include/poi_motion/experiment/series.hpp, `poi_run --print-series-schema`),
+# filled by load_columns() before the report is made.
+COLUMNS = {}
+
+
+def find_poi_run(given=None):
+    """poi_run: the one given, beside this script (the install space), the
+    repository's install space, or on PATH."""
+    import shutil
+    for c in ([given] if given else []) + [os.path.join(os.path.dirname(os.path.abspath(__file__)), "poi_run"),
+                                           os.path.join(REPO, "install", "poi_motion", "lib", "poi_motion", "poi_run"),
+                                           shutil.which("poi_run")]:
+        if c and os.path.isfile(c) and os.access(c, os.X_OK):
+            return c
+    raise SystemExit("%s: poi_run not found (give --poi-run PATH): it owns the series' column schema" % PROG)
+
+
+def load_columns(poi_run):
+    """COLUMNS from `poi_run --print-series-schema`."""
+    import json
+    import subprocess
+    out = subprocess.run([poi_run, "--print-series-schema"], check=True, capture_output=True, text=True,
+                         timeout=60).stdout
+    COLUMNS.clear()
+    for c in json.loads(out):
+        COLUMNS[c["name"]] = (c["unit"], c["meaning"])
+
+
 REQUIRED = ["t_s", "die", "z_true_m", "z_hat_m", "z_encoder_die_m", "vision_m", "vision_capture_s", "r_m"]
 SERIES_FILES = (("series.csv", ""), ("series_full.csv", "full_"))
 # The seed's basis of the feedforward (eq. 22): theta_1..theta_6 multiply these.
@@ -1444,7 +1453,10 @@ def main(argv):
     ap.add_argument("--learning", metavar="DIR", help="a poi_learn --out folder (learning curves)")
     ap.add_argument("--out", metavar="DIR", help="write DIR/report/ instead of RESULTS_DIR/report/")
     ap.add_argument("--zoom-ms", type=float, default=8.0, help="length of the Fig. 7a window [ms] (default 8)")
+    ap.add_argument("--poi-run", metavar="PATH", help="poi_run, for the series' column schema (default: beside this "
+                    "script, the install space, or PATH)")
     args = ap.parse_args(argv[1:])
+    load_columns(find_poi_run(args.poi_run))
     if not (args.zoom_ms > 0):
         print("%s: --zoom-ms = %g: must be > 0" % (PROG, args.zoom_ms), file=sys.stderr)
         return 2

@@ -256,6 +256,42 @@ class SeriesExport(unittest.TestCase):
         self.assertLess(n_empty, len(body) * len(header))
 
 
+class SeriesSchema(unittest.TestCase):
+    """One schema owns the series: poi_run's --print-series-schema, its CSV header and the README agree."""
+
+    def schema(self):
+        out = timed_run.run([POI_RUN, "--print-series-schema"], timeout=60, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+        cols = json.loads(out.stdout)
+        for c in cols:
+            self.assertEqual(sorted(c), ["meaning", "name", "unit"], c)
+            self.assertTrue(c["meaning"], "%s has no meaning" % c["name"])
+        return cols
+
+    def test_csv_header_is_the_schema(self):
+        names = [c["name"] for c in self.schema()]
+        with tempfile.TemporaryDirectory() as tmp:
+            csv_path = os.path.join(tmp, "s.csv")
+            timed_run.run([POI_RUN, os.path.join(CONFIG_DIR, "scenario1_hv1.yaml"), "--csv", csv_path],
+                          timeout=60, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+            with open(csv_path) as f:
+                header = f.readline().strip().split(",")
+        self.assertEqual(header, names)
+
+    def test_readme_lists_the_schema(self):
+        import re
+        with open(os.path.join(HERE, "..", "README.md")) as f:
+            text = f.read()
+        start = text.find("`series.csv` columns:")
+        self.assertGreaterEqual(start, 0, "README has no `series.csv` columns: paragraph")
+        # The list ends where the paragraph says how to load the file.
+        paragraph = text[start:text.find("Load it with", start)]
+        listed = []
+        for code in re.findall(r"`([^`]*)`", paragraph)[1:]:
+            listed += [n.strip() for n in code.split(",") if n.strip()]
+        self.assertEqual(listed, [c["name"] for c in self.schema()])
+
+
 def main():
     global POI_RUN
     if len(sys.argv) < 2:

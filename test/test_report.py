@@ -79,7 +79,7 @@ def sh(cmd, out=None, cwd=None):
 
 
 def report(*args):
-    r = timed_run.run([sys.executable, REPORT] + list(args), timeout=REPORT_TIMEOUT_S, check=False,
+    r = timed_run.run([sys.executable, REPORT, "--poi-run", POI_RUN] + list(args), timeout=REPORT_TIMEOUT_S, check=False,
                       capture_output=True)
     TIMES["poi_report.py " + " ".join(os.path.basename(a) for a in args)] = r.seconds
     return r

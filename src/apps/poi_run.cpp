@@ -1,7 +1,7 @@
 // poi_run: the single-process closed loop of poi_motion.
 //
 //   poi_run [scenario.yaml] [--seed S] [--seeds N] [--compare] [--json]
-//           [--csv FILE] [--mat FILE] [--print-model]
+//           [--csv FILE] [--mat FILE] [--print-model] [--print-series-schema]
 //
 // Runs the scenario once (seed S) and prints the per-die table beside the
 // seed's Table I; with --seeds N also N Monte Carlo noise seeds (S, S+1, ...)
@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "poi_motion/experiment/closed_loop.hpp"
+#include "poi_motion/experiment/series.hpp"
 #include "poi_motion/experiment/scenario.hpp"
 #include "poi_motion/io/mat_file.hpp"
 #include "poi_motion/statistics.hpp"
@@ -64,7 +65,7 @@ std::string json_num(double x) {
 void usage() {
   std::fprintf(stderr,
                "usage: poi_run [scenario.yaml] [--machine synthetic|full|both] [--seed S] [--seeds N] [--compare] [--json] "
-               "[--csv FILE] [--mat FILE] [--print-model]\n");
+               "[--csv FILE] [--mat FILE] [--print-model] [--print-series-schema]\n");
 }
 
 std::vector<DieStats> monte_carlo(const Scenario& sc, std::uint64_t seed0, int n) {
@@ -221,52 +222,10 @@ void print_json(const std::vector<VariantResult>& all, const Scenario& base, std
 void write_csv(const std::string& path, const RunResult& r) {
   std::ofstream f(path);
   if (!f) throw std::runtime_error("cannot write CSV '" + path + "'");
-  f.precision(12);
-  f << "t_s,die,z_true_m,z_hat_m,z_encoder_die_m,vision_m,vision_capture_s,r_m,u_n,ff_n,offset_hat_m,"
-       "offset_sigma_m,acc_poi_m_per_s2,innovation_m,innovation_sigma_m,nis,mode\n";
-  for (const TickRecord& t : r.series) {
-    f << t.t_s << ',' << t.die << ',' << t.z_true_m << ',' << t.z_hat_m << ',' << t.z_encoder_die_m << ',';
-    if (std::isfinite(t.vision_m)) f << t.vision_m;
-    f << ',';
-    if (std::isfinite(t.vision_capture_s)) f << t.vision_capture_s;
-    f << ',' << t.r_m << ',' << t.u_n << ',' << t.ff_n << ',' << t.offset_hat_m << ',' << t.offset_sigma_m << ','
-      << t.acc_poi_m_per_s2 << ',';
-    if (std::isfinite(t.innovation_m)) {
-      f << t.innovation_m << ',' << t.innovation_sigma_m << ',' << t.nis;
-    } else {
-      f << ",,";
-    }
-    f << ',' << t.mode << '\n';
-  }
+  write_series_csv(f, r.series);
 }
 
-//! The series as MATLAB column vectors named like the CSV columns (units in the names).
-void write_mat(const std::string& path, const RunResult& r) {
-  MatWriter w(path);
-  const auto col = [&r](auto field) {
-    std::vector<double> v;
-    v.reserve(r.series.size());
-    for (const TickRecord& t : r.series) v.push_back(static_cast<double>(t.*field));
-    return v;
-  };
-  w.write("t_s", col(&TickRecord::t_s));
-  w.write("die", col(&TickRecord::die));
-  w.write("z_true_m", col(&TickRecord::z_true_m));
-  w.write("z_hat_m", col(&TickRecord::z_hat_m));
-  w.write("z_encoder_die_m", col(&TickRecord::z_encoder_die_m));
-  w.write("vision_m", col(&TickRecord::vision_m));
-  w.write("vision_capture_s", col(&TickRecord::vision_capture_s));
-  w.write("r_m", col(&TickRecord::r_m));
-  w.write("u_n", col(&TickRecord::u_n));
-  w.write("ff_n", col(&TickRecord::ff_n));
-  w.write("offset_hat_m", col(&TickRecord::offset_hat_m));
-  w.write("offset_sigma_m", col(&TickRecord::offset_sigma_m));
-  w.write("acc_poi_m_per_s2", col(&TickRecord::acc_poi_m_per_s2));
-  w.write("innovation_m", col(&TickRecord::innovation_m));
-  w.write("innovation_sigma_m", col(&TickRecord::innovation_sigma_m));
-  w.write("nis", col(&TickRecord::nis));
-  w.write("mode", col(&TickRecord::mode));
-}
+void write_mat(const std::string& path, const RunResult& r) { write_series_mat(path, r.series); }
 
 void print_model(const Scenario& sc) {
   const DiscreteMassDamper d = discretize(sc.plant, sc.h_encoder_s);
@@ -303,6 +262,9 @@ int main(int argc, char** argv) {
       } else if (a == "--seed") {
         seed_arg = std::stoll(need("--seed"));
         require(seed_arg >= 0, "--seed", static_cast<double>(seed_arg), "must be >= 0");
+      } else if (a == "--print-series-schema") {
+        std::printf("%s\n", series_schema_json().c_str());
+        return 0;
       } else if (a == "--csv") {
         csv = need("--csv");
       } else if (a == "--mat") {
