@@ -74,6 +74,7 @@ set_target_properties(poi_motion_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 add_library(poi_motion_sim
   src/sim/ode_table.cpp
   src/sim/camera.cpp
+  src/sim/lockstep.cpp
   src/experiment/metrics.cpp
   src/experiment/scenario.cpp
   src/experiment/closed_loop.cpp
@@ -174,6 +175,7 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
   poi_add_gtest(test_camera test/test_camera.cpp)
   poi_add_gtest(test_die_localizer test/test_die_localizer.cpp)
   poi_add_gtest(test_mat_file test/test_mat_file.cpp)
+  poi_add_gtest(test_lockstep test/test_lockstep.cpp)
 
   # Independent oracles in Python (SciPy): /usr/bin/python3 has SciPy, the
   # pyenv python3 first on PATH does not.

@@ -91,6 +91,7 @@
 #include "poi_motion/experiment/metrics.hpp"
 #include "poi_motion/experiment/scenario.hpp"
 #include "poi_motion/experiment/simulated_machine.hpp"
+#include "poi_motion/sim/lockstep.hpp"
 
 namespace poi_motion_ros {
 
@@ -152,15 +153,8 @@ class TableSimRos {
   const TableSimOptions& options() const { return opt_; }
 
  private:
-  enum class Phase {
-    kWaitingForPeers,    //!< before tick 0
-    kWaitingForAck,      //!< tick k begun, its encoder held until the measurements are in
-    kWaitingForCommand,  //!< encoder k out, waiting for ForceCommand k
-    kDone,
-  };
   struct InFlight {
     std::uint64_t seq;          //!< 1-based capture order of the published frames
-    std::int64_t release_tick;  //!< when the controller must have it
     std::int64_t capture_tick;  //!< its capture
     poi_motion::VisionMeasurement::Ptr synthetic;  //!< synthetic machine: the measurement to publish then
   };
@@ -181,14 +175,8 @@ class TableSimRos {
   void on_evaluator_ready(const std_msgs::Bool::ConstPtr& msg);
   void on_evaluation_done(const std_msgs::UInt64::ConstPtr& msg);
 
-  struct Peers {
-    bool controller = false;  //!< encoder subscribed, command published
-    bool all = false;         //!< and vision/ack, the measurement path (vision node or controller)
-                              //!< and, if asked for, the evaluator and the recorder
-    std::string missing;      //!< who is not connected, for the log
-  };
-
-  Peers peers() const;
+  //! Whether each peer of lifecycle_ (in add_peer order) is connected now.
+  std::vector<bool> peers_present() const;
   void poll_peers();  //!< start tick 0 when everyone is connected, or give up after ~start_timeout_s
   void start_run();
   //! Steps 1-2: starts tick k, publishes its frame, computes the acks needed.
@@ -203,7 +191,8 @@ class TableSimRos {
   void handle_ack(std::uint64_t count);
   void handle_ack_timeout();  //!< writes the missing measurements off as late and goes on
   void wall_tick(double lateness_s);  //!< wall-clock mode: ends the tick in flight, starts the next
-  void note_acked(std::uint64_t count);
+  TableSimStats current_stats() const;  //!< stats_ with the schedule's counters
+  static double wall_now_s() { return ros::WallTime::now().toSec(); }
   void finish();
   //! Publishes the frame (full machine) or makes the synthetic measurement
   //! (`held`, published at its release); false when no frame could be taken.
@@ -227,21 +216,19 @@ class TableSimRos {
   mutable std::mutex mutex_;
   std::unique_ptr<poi_motion::SimulatedMachine> machine_;
   cv::Mat frame_;
-  Phase phase_ = Phase::kWaitingForPeers;
+  //! Start handshake and end of the run; the lock-step tick schedule (both ROS-free, sim/lockstep.hpp).
+  std::unique_ptr<poi_motion::RunLifecycle> lifecycle_;
+  std::unique_ptr<poi_motion::LockstepScheduler> schedule_;
+  std::size_t recorder_closer_ = 0, evaluator_closer_ = 0;
   std::int64_t k_ = -1;                  //!< tick in flight
   double camera_roi_m_ = 0.0;            //!< ForceCommand(k-1).camera_roi_m
   std::uint64_t frames_captured_ = 0;    //!< frames the camera took so far
-  std::vector<InFlight> in_flight_;      //!< published, release tick not reached
-  std::uint64_t required_acks_ = 0;      //!< acks needed before encoder k
-  std::uint64_t written_off_ = 0;        //!< measurements given up on (late)
-  bool ack_timer_armed_ = false;
+  poi_motion::ReleaseQueue<InFlight> in_flight_{256};  //!< published, release tick not reached
   bool failed_ = false;
   bool recorder_ready_ = false;
   bool vision_was_up_ = true;
-  bool pace_armed_ = false;
-  bool recorder_closed_ = false;
-  bool evaluator_ready_ = false, evaluation_done_ = false;
-  ros::WallTime wait_started_, start_wall_, start_poll_began_, finish_wall_;
+  bool evaluator_ready_ = false;
+  ros::WallTime start_wall_;
   //! Wall-time log throttles.
   ros::WallTime last_late_warning_, last_stale_warning_, last_bad_force_warning_, last_start_info_;
   bool have_command_ = false;

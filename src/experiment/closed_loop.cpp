@@ -7,6 +7,7 @@
 #include <limits>
 
 #include "poi_motion/experiment/simulated_machine.hpp"
+#include "poi_motion/sim/lockstep.hpp"
 #include "poi_motion/statistics.hpp"
 
 namespace poi_motion {
@@ -36,12 +37,10 @@ RunResult run_closed_loop(const Scenario& sc, const RunOptions& opt) {
   if (sc.machine == Machine::kFull) localizer = std::make_unique<DieLocalizer>(sc.localizer);
   cv::Mat frame;
   struct Pending {
-    std::int64_t release;
     double capture_time_s;
     double position_die_m;  //!< the die's measured world x
   };
-  std::vector<Pending> pending;
-  pending.reserve(64);
+  ReleaseQueue<Pending> pending(256);  // the delay is a few frames: never full
 
   RunResult res;
   if (opt.record_series) res.series.reserve(static_cast<std::size_t>(N) * static_cast<std::size_t>(n_dies));
@@ -68,18 +67,13 @@ RunResult run_closed_loop(const Scenario& sc, const RunOptions& opt) {
         ++res.vision_status[static_cast<std::size_t>(dm.status)];
         meas = dm.status == DieStatus::kFound ? cap.roi_center_m + dm.x_m : kNaN;
       }
-      if (std::isfinite(meas)) pending.push_back({cap.release_tick, t, meas});
+      if (std::isfinite(meas)) pending.push(cap.release_tick, {t, meas});
     }
-    for (auto it = pending.begin(); it != pending.end();) {
-      if (it->release <= k) {
-        ctl.push_measurement(it->capture_time_s, it->position_die_m);
-        vision_now = it->position_die_m;
-        vision_capture = it->capture_time_s;
-        it = pending.erase(it);
-      } else {
-        ++it;
-      }
-    }
+    pending.release(k, [&](const Pending& p) {
+      ctl.push_measurement(p.capture_time_s, p.position_die_m);
+      vision_now = p.position_die_m;
+      vision_capture = p.capture_time_s;
+    });
 
     const double z_e = machine.encoder();
     const EstimatorDiagnostics& dg = ctl.estimator().diagnostics();

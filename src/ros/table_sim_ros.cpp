@@ -115,8 +115,32 @@ TableSimRos::TableSimRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh
   full_ = sc_.machine == poi_motion::Machine::kFull;
   ticks_per_die_ = sc_.ticks_per_iteration();
   total_ticks_ = sc_.total_ticks();
-  in_flight_.reserve(64);
   tf_.reserve(1);
+  schedule_ = std::make_unique<poi_motion::LockstepScheduler>(total_ticks_, opt_.ack_timeout_s, sc_.h_encoder_s,
+                                                              opt_.max_real_time_factor);
+  lifecycle_ = std::make_unique<poi_motion::RunLifecycle>(opt_.start_timeout_s, opt_.recorder_close_timeout_s,
+                                                          kShutdownGraceS);
+  // The peers of tick 0, in the order peers_present() reports them; the
+  // controller's are essential, without the others the run starts after
+  // ~start_timeout_s (one ack_timeout_s per missing measurement).
+  lifecycle_->add_peer("a subscriber of encoder (the controller)", true);
+  lifecycle_->add_peer("a publisher of command (the controller)", true);
+  lifecycle_->add_peer("a publisher of vision/ack (the controller)", false);
+  if (full_) {
+    lifecycle_->add_peer("a subscriber of camera/image (the vision node)", false);
+    lifecycle_->add_peer("a publisher of vision/measurement (the vision node)", false);
+    lifecycle_->add_peer("a subscriber of sim/vision_release (the vision node)", false);
+  } else {
+    lifecycle_->add_peer("a subscriber of vision/measurement (the controller)", false);
+  }
+  if (opt_.wait_for_evaluator) {
+    lifecycle_->add_peer("the evaluator (sim/evaluator_ready and a sim/truth subscriber)", false);
+    evaluator_closer_ = lifecycle_->add_closer("the evaluator (sim/evaluation_done)");
+  }
+  if (opt_.wait_for_recorder) {
+    lifecycle_->add_peer("the bag recorder (recorder/ready)", false);
+    recorder_closer_ = lifecycle_->add_closer("the recorder (recorder/closed: its bag is closed)");
+  }
 
   const ros::TransportHints hints = ros::TransportHints().tcpNoDelay();
   if (use_sim_time_) clock_pub_ = nh_.advertise<rosgraph_msgs::Clock>("/clock", kQueue);
@@ -161,7 +185,8 @@ TableSimRos::TableSimRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh
            sc_.offsets_m.size(), ticks_per_die_, sc_.h_encoder_s * 1e3,
            opt_.lockstep ? "lock-step" : "wall clock", opt_.start_timeout_s, full_ ? " and the vision node" : "");
   // Last: from here on callbacks may run (in a nodelet manager, on another thread).
-  start_poll_began_ = last_start_info_ = ros::WallTime::now();
+  last_start_info_ = ros::WallTime::now();
+  lifecycle_->begin(wall_now_s());
   start_timer_ = nh_.createWallTimer(ros::WallDuration(kStartPollS), &TableSimRos::on_start_poll, this);
 }
 
@@ -181,7 +206,8 @@ TableSimRos::~TableSimRos() {
 
 bool TableSimRos::done() const {
   std::lock_guard<std::mutex> lock(mutex_);
-  return phase_ == Phase::kDone;
+  const poi_motion::RunLifecycle::Phase p = lifecycle_->phase();
+  return p == poi_motion::RunLifecycle::Phase::kFinishing || p == poi_motion::RunLifecycle::Phase::kDone;
 }
 
 bool TableSimRos::failed() const {
@@ -191,7 +217,17 @@ bool TableSimRos::failed() const {
 
 TableSimStats TableSimRos::stats() const {
   std::lock_guard<std::mutex> lock(mutex_);
-  return stats_;
+  return current_stats();
+}
+
+TableSimStats TableSimRos::current_stats() const {
+  TableSimStats s = stats_;
+  const poi_motion::LockstepStats& l = schedule_->stats();
+  s.measurements_acked = l.acked;
+  s.late_measurements = l.late_measurements;
+  s.ack_waits = l.ack_waits;
+  s.stale_commands = l.stale_commands;
+  return s;
 }
 
 
@@ -228,13 +264,15 @@ void TableSimRos::on_shutdown_timer(const ros::WallTimerEvent&) {
   // With a recorder, the bag is closed before the run ends, and the evaluator
   // has scored every die and written its report (or we give up after
   // ~recorder_close_timeout_s and say so).
-  const bool waiting_recorder = opt_.wait_for_recorder && !recorder_closed_;
-  const bool waiting_evaluator = opt_.wait_for_evaluator && !evaluation_done_;
-  if (waiting_recorder || waiting_evaluator) {
-    if ((ros::WallTime::now() - finish_wall_).toSec() < opt_.recorder_close_timeout_s) return;
-    ROS_ERROR("table_sim: %s within %g s; shutting down anyway",
-              waiting_recorder ? "the recorder did not close its bag" : "the evaluator did not finish",
-              opt_.recorder_close_timeout_s);
+  switch (lifecycle_->poll_end(wall_now_s())) {
+    case poi_motion::RunLifecycle::End::kWait:
+      return;
+    case poi_motion::RunLifecycle::End::kTimedOut:
+      ROS_ERROR("table_sim: no word from %s within %g s; shutting down anyway", lifecycle_->missing().c_str(),
+                opt_.recorder_close_timeout_s);
+      break;
+    case poi_motion::RunLifecycle::End::kShutdown:
+      break;
   }
   ros::requestShutdown();  // idempotent: the repeats until the process ends are harmless
 }
@@ -243,7 +281,7 @@ void TableSimRos::on_vision_measurement(const poi_motion::VisionMeasurement::Con
 
 void TableSimRos::on_pace_timer(const ros::WallTimerEvent&) {
   std::lock_guard<std::mutex> lock(mutex_);
-  pace_armed_ = false;
+  schedule_->pace_fired();
   try_advance();
 }
 
@@ -259,79 +297,62 @@ void TableSimRos::on_evaluator_ready(const std_msgs::Bool::ConstPtr& msg) {
 
 void TableSimRos::on_evaluation_done(const std_msgs::UInt64::ConstPtr& msg) {
   std::lock_guard<std::mutex> lock(mutex_);
-  evaluation_done_ = true;
+  lifecycle_->closed(evaluator_closer_);
   ROS_INFO("table_sim: the evaluator scored %llu dies", static_cast<unsigned long long>(msg->data));
 }
 
 void TableSimRos::on_recorder_closed(const std_msgs::UInt64::ConstPtr& msg) {
   std::lock_guard<std::mutex> lock(mutex_);
-  recorder_closed_ = true;
+  lifecycle_->closed(recorder_closer_);
   ROS_INFO("table_sim: the recorder closed its bag (%llu messages)", static_cast<unsigned long long>(msg->data));
 }
 
 // ---------------------------------------------------------------------------
 // Start.
 
-TableSimRos::Peers TableSimRos::peers() const {
-  Peers p;
-  std::ostringstream missing;
-  const auto need = [&missing](bool ok, const char* what) {
-    if (!ok) missing << (missing.tellp() > 0 ? ", " : "") << what;
-    return ok;
-  };
-  const bool encoder = need(encoder_pub_.getNumSubscribers() > 0, "a subscriber of encoder (the controller)");
-  const bool command = need(command_sub_.getNumPublishers() > 0, "a publisher of command (the controller)");
-  const bool ack = need(ack_sub_.getNumPublishers() > 0, "a publisher of vision/ack (the controller)");
-  bool measurements = true;
+std::vector<bool> TableSimRos::peers_present() const {
+  std::vector<bool> p = {encoder_pub_.getNumSubscribers() > 0, command_sub_.getNumPublishers() > 0,
+                         ack_sub_.getNumPublishers() > 0};
   if (full_) {
-    measurements = need(image_pub_.getNumSubscribers() > 0, "a subscriber of camera/image (the vision node)");
-    measurements = need(vision_watch_sub_.getNumPublishers() > 0,
-                        "a publisher of vision/measurement (the vision node)") && measurements;
-    measurements = need(release_pub_.getNumSubscribers() > 0,
-                        "a subscriber of sim/vision_release (the vision node)") && measurements;
+    p.push_back(image_pub_.getNumSubscribers() > 0);
+    p.push_back(vision_watch_sub_.getNumPublishers() > 0);
+    p.push_back(release_pub_.getNumSubscribers() > 0);
   } else {
-    measurements = need(measurement_pub_.getNumSubscribers() > 0,
-                        "a subscriber of vision/measurement (the controller)");
+    p.push_back(measurement_pub_.getNumSubscribers() > 0);
   }
-  const bool reporter = !opt_.wait_for_evaluator ||
-                        need(evaluator_ready_ && truth_pub_.getNumSubscribers() > 0,
-                             "the evaluator (sim/evaluator_ready and a sim/truth subscriber)");
-  const bool recorder = !opt_.wait_for_recorder || need(recorder_ready_, "the bag recorder (recorder/ready)");
-  p.controller = encoder && command;
-  p.all = p.controller && ack && measurements && reporter && recorder;
-  p.missing = missing.str();
+  if (opt_.wait_for_evaluator) p.push_back(evaluator_ready_ && truth_pub_.getNumSubscribers() > 0);
+  if (opt_.wait_for_recorder) p.push_back(recorder_ready_);
   return p;
 }
 
 void TableSimRos::poll_peers() {
-  if (phase_ != Phase::kWaitingForPeers) {
+  using Start = poi_motion::RunLifecycle::Start;
+  if (lifecycle_->phase() != poi_motion::RunLifecycle::Phase::kWaitingForPeers) {
     start_timer_.stop();
     return;
   }
-  const Peers p = peers();
-  if (p.all) {
-    start_timer_.stop();
-    start_run();
-    return;
+  switch (lifecycle_->poll_start(peers_present(), wall_now_s())) {
+    case Start::kWait:
+      if (due(&last_start_info_)) ROS_INFO("table_sim: waiting for %s", lifecycle_->missing().c_str());
+      return;
+    case Start::kStart:
+      start_timer_.stop();
+      start_run();
+      return;
+    case Start::kStartWithout:
+      start_timer_.stop();
+      ROS_WARN("table_sim: starting after %g s without %s: measurements may arrive late", opt_.start_timeout_s,
+               lifecycle_->missing().c_str());
+      start_run();
+      return;
+    case Start::kGiveUp:
+      start_timer_.stop();
+      ROS_FATAL("table_sim: no controller after %g s (missing %s); giving up", opt_.start_timeout_s,
+                lifecycle_->missing().c_str());
+      failed_ = true;
+      if (opt_.shutdown_when_done) ros::requestShutdown();
+      return;
   }
-  if ((ros::WallTime::now() - start_poll_began_).toSec() < opt_.start_timeout_s) {
-    if (due(&last_start_info_)) ROS_INFO("table_sim: waiting for %s", p.missing.c_str());
-    return;
-  }
-  start_timer_.stop();
-  if (p.controller) {
-    // Without the ack (or the vision node) the run still goes on, one
-    // ack_timeout_s per missing measurement.
-    ROS_WARN("table_sim: starting after %g s without %s: measurements may arrive late", opt_.start_timeout_s,
-             p.missing.c_str());
-    start_run();
-    return;
-  }
-  ROS_FATAL("table_sim: no controller after %g s (missing %s); giving up", opt_.start_timeout_s,
-            p.missing.c_str());
-  phase_ = Phase::kDone;
-  failed_ = true;
-  if (opt_.shutdown_when_done) ros::requestShutdown();
 }
 
 // ---------------------------------------------------------------------------
@@ -340,12 +361,12 @@ void TableSimRos::poll_peers() {
 void TableSimRos::start_run() {
   ROS_INFO("table_sim: peers connected, tick 0 (%lld ticks to run)", static_cast<long long>(total_ticks_));
   start_wall_ = ros::WallTime::now();
+  schedule_->start(start_wall_.toSec());
   begin_tick(0);
   if (opt_.lockstep) {
     try_advance();
     return;
   }
-  phase_ = Phase::kWaitingForCommand;
   publish_encoder(ros::Time(0.0));
   wall_tick_timer_ = nh_.createSteadyTimer(ros::WallDuration(sc_.h_encoder_s), &TableSimRos::on_wall_tick, this);
 }
@@ -357,6 +378,7 @@ ros::Time TableSimRos::tick_stamp(std::int64_t k) const {
 void TableSimRos::begin_tick(std::int64_t k) {
   poi_motion::SimulatedMachine& m = *machine_;
   k_ = k;
+  if (opt_.lockstep) schedule_->begin_tick(k);
   m.begin_tick(k);
   const ros::Time stamp = tick_stamp(k);
   const poi_motion::Capture cap = m.capture(camera_roi_m_, frame_);
@@ -370,7 +392,12 @@ void TableSimRos::begin_tick(std::int64_t k) {
     poi_motion::VisionMeasurement::Ptr held;
     if (vision_up) {
       if (publish_frame(cap, stamp, &held)) {
-        in_flight_.push_back({++stats_.measurements_published, cap.release_tick, cap.capture_tick, held});
+        ++stats_.measurements_published;
+        if (!in_flight_.push(cap.release_tick, {stats_.measurements_published, cap.capture_tick, held})) {
+          // Released never: written off after ack_timeout_s like a lost one.
+          ROS_ERROR("table_sim: tick %lld: more than 256 measurements in flight; one dropped",
+                    static_cast<long long>(k));
+        }
       }
     } else {
       ++stats_.frames_without_vision;
@@ -385,57 +412,38 @@ void TableSimRos::begin_tick(std::int64_t k) {
   // Released by now, in capture order: the synthetic measurement goes out, the
   // vision node is told to report the frame; the controller must hold
   // everything up to the latest of them (measurements travel in order).
-  for (auto it = in_flight_.begin(); it != in_flight_.end();) {
-    if (it->release_tick <= k) {
-      required_acks_ = std::max(required_acks_, it->seq);
-      if (it->synthetic) {
-        measurement_pub_.publish(it->synthetic);
-      } else {
-        auto r = boost::make_shared<std_msgs::Time>();
-        r->data = tick_stamp(it->capture_tick);
-        release_pub_.publish(r);
-      }
-      it = in_flight_.erase(it);
+  in_flight_.release(k, [this](const InFlight& f) {
+    schedule_->require_acks(f.seq);
+    if (f.synthetic) {
+      measurement_pub_.publish(f.synthetic);
     } else {
-      ++it;
+      auto r = boost::make_shared<std_msgs::Time>();
+      r->data = tick_stamp(f.capture_tick);
+      release_pub_.publish(r);
     }
-  }
+  });
   publish_truth(stamp);
-  phase_ = Phase::kWaitingForAck;
 }
 
 void TableSimRos::try_advance() {
-  if (phase_ != Phase::kWaitingForAck || !opt_.lockstep) return;
-  if (stats_.measurements_acked + written_off_ < required_acks_) {
-    if (!ack_timer_armed_) {
-      ack_timer_armed_ = true;
-      ++stats_.ack_waits;
-      wait_started_ = ros::WallTime::now();
+  using Advance = poi_motion::LockstepScheduler::Advance;
+  if (!opt_.lockstep || lifecycle_->phase() != poi_motion::RunLifecycle::Phase::kRunning) return;
+  switch (schedule_->advance(wall_now_s())) {
+    case Advance::kWait:
+      return;
+    case Advance::kArmAckTimer:
       ack_timer_.stop();  // a one-shot timer re-arms only through stop() + start()
       ack_timer_.start();
-    }
-    return;
-  }
-  if (ack_timer_armed_) {
-    ack_timer_armed_ = false;
-    ack_timer_.stop();
-  }
-  if (opt_.max_real_time_factor > 0.0) {
-    // Paced: tick k not before k h / factor of wall time after tick 0.
-    const double ahead_s = static_cast<double>(k_) * sc_.h_encoder_s / opt_.max_real_time_factor -
-                           (ros::WallTime::now() - start_wall_).toSec();
-    if (ahead_s > 0.0) {
-      if (!pace_armed_) {
-        pace_armed_ = true;
-        pace_timer_.setPeriod(ros::WallDuration(ahead_s));
-        pace_timer_.stop();
-        pace_timer_.start();
-      }
       return;
-    }
+    case Advance::kArmPaceTimer:
+      pace_timer_.setPeriod(ros::WallDuration(schedule_->pace_delay_s()));
+      pace_timer_.stop();
+      pace_timer_.start();
+      return;
+    case Advance::kPublishEncoder:
+      publish_encoder(tick_stamp(k_));
+      return;
   }
-  phase_ = Phase::kWaitingForCommand;
-  publish_encoder(tick_stamp(k_));
 }
 
 void TableSimRos::publish_encoder(const ros::Time& clock) {
@@ -464,31 +472,18 @@ void TableSimRos::publish_encoder(const ros::Time& clock) {
   }
 }
 
-void TableSimRos::note_acked(std::uint64_t count) {
-  stats_.measurements_acked = std::max(stats_.measurements_acked, count);
-}
-
 void TableSimRos::handle_ack(std::uint64_t count) {
-  note_acked(count);
+  schedule_->acked(count);
   try_advance();
 }
 
 void TableSimRos::handle_ack_timeout() {
-  // A stale expiry of an earlier wait (the timer is re-armed per wait) is ignored.
-  if (phase_ != Phase::kWaitingForAck || !ack_timer_armed_ ||
-      (ros::WallTime::now() - wait_started_).toSec() < 0.999 * opt_.ack_timeout_s) {
-    return;
-  }
-  ack_timer_armed_ = false;
-  const std::uint64_t have = stats_.measurements_acked + written_off_;
-  const std::uint64_t late = required_acks_ > have ? required_acks_ - have : 0;
-  written_off_ += late;
-  stats_.late_measurements += late;
-  if (due(&last_late_warning_)) {
+  const std::uint64_t late = schedule_->ack_timeout(wall_now_s());
+  if (late > 0 && due(&last_late_warning_)) {
     ROS_WARN("table_sim: tick %lld: no ack for %llu measurement(s) after %g s; going on (%llu late so far; "
              "the run is no longer the single-process one)",
              static_cast<long long>(k_), static_cast<unsigned long long>(late), opt_.ack_timeout_s,
-             static_cast<unsigned long long>(stats_.late_measurements));
+             static_cast<unsigned long long>(schedule_->stats().late_measurements));
   }
   try_advance();
 }
@@ -499,12 +494,12 @@ void TableSimRos::handle_command(const poi_motion::ForceCommand& cmd) {
     have_command_ = true;
     return;
   }
-  if (phase_ != Phase::kWaitingForCommand || static_cast<std::int64_t>(cmd.tick) != k_) {
-    ++stats_.stale_commands;
+  const bool encoder_out = schedule_->phase() == poi_motion::LockstepScheduler::Phase::kWaitingForCommand;
+  if (schedule_->command(cmd.tick) == poi_motion::LockstepScheduler::Command::kStale) {
     if (due(&last_stale_warning_)) {
       ROS_WARN("table_sim: ignored a command for tick %llu (tick in flight: %lld, %s)",
                static_cast<unsigned long long>(cmd.tick), static_cast<long long>(k_),
-               phase_ == Phase::kWaitingForCommand ? "its encoder is out" : "its encoder is not out yet");
+               encoder_out ? "its encoder is out" : "its encoder is not out yet");
     }
     try_advance();
     return;
@@ -519,7 +514,7 @@ void TableSimRos::handle_command(const poi_motion::ForceCommand& cmd) {
 }
 
 void TableSimRos::wall_tick(double lateness_s) {
-  if (phase_ == Phase::kDone) return;
+  if (lifecycle_->phase() != poi_motion::RunLifecycle::Phase::kRunning) return;
   stats_.max_timer_lateness_s = std::max(stats_.max_timer_lateness_s, lateness_s);
   // The command of the tick in flight, or the latest one held.
   double force_n = 0.0;
@@ -534,7 +529,6 @@ void TableSimRos::wall_tick(double lateness_s) {
     return;
   }
   begin_tick(k_ + 1);
-  phase_ = Phase::kWaitingForCommand;
   publish_encoder(ros::Time((ros::WallTime::now() - start_wall_).toSec()));
 }
 
@@ -570,25 +564,26 @@ bool TableSimRos::end_tick(double force_n, bool have_command, std::uint64_t comm
 }
 
 void TableSimRos::publish_diagnostics() {
+  const TableSimStats counts = current_stats();
   diagnostic_msgs::DiagnosticStatus st;
   st.name = "poi_motion table_sim";
   st.hardware_id = "poi_motion";
-  st.values.push_back(diag_kv("ticks done", static_cast<std::uint64_t>(stats_.ticks_done)));
+  st.values.push_back(diag_kv("ticks done", static_cast<std::uint64_t>(counts.ticks_done)));
   st.values.push_back(diag_kv("ticks total", static_cast<std::uint64_t>(total_ticks_)));
-  st.values.push_back(diag_kv("missed commands", stats_.missed_commands));
-  st.values.push_back(diag_kv("stale commands", stats_.stale_commands));
-  st.values.push_back(diag_kv("non-finite commands", stats_.bad_commands));
-  st.values.push_back(diag_kv("measurements published", stats_.measurements_published));
-  st.values.push_back(diag_kv("late measurements", stats_.late_measurements));
-  st.values.push_back(diag_kv("frames without vision", stats_.frames_without_vision));
+  st.values.push_back(diag_kv("missed commands", counts.missed_commands));
+  st.values.push_back(diag_kv("stale commands", counts.stale_commands));
+  st.values.push_back(diag_kv("non-finite commands", counts.bad_commands));
+  st.values.push_back(diag_kv("measurements published", counts.measurements_published));
+  st.values.push_back(diag_kv("late measurements", counts.late_measurements));
+  st.values.push_back(diag_kv("frames without vision", counts.frames_without_vision));
   st.values.push_back(diag_kv("mode", opt_.lockstep ? "lock-step" : "wall clock"));
   std::ostringstream msg;
   const auto add = [&msg](std::uint64_t n, const char* what) {
     if (n > 0) msg << (msg.tellp() > 0 ? "; " : "") << n << " " << what;
   };
-  add(stats_.missed_commands, "commands missed (the previous force held)");
-  add(stats_.bad_commands, "non-finite commands (0 N applied)");
-  add(stats_.late_measurements, "measurements late (written off)");
+  add(counts.missed_commands, "commands missed (the previous force held)");
+  add(counts.bad_commands, "non-finite commands (0 N applied)");
+  add(counts.late_measurements, "measurements late (written off)");
   st.level = msg.tellp() > 0 ? diagnostic_msgs::DiagnosticStatus::WARN : diagnostic_msgs::DiagnosticStatus::OK;
   st.message = msg.tellp() > 0 ? msg.str() : "every command on time";
   diagnostic_msgs::DiagnosticArray arr;
@@ -601,13 +596,10 @@ void TableSimRos::finish() {
   // The end state after the last force (the last die's SSE), as one more truth.
   k_ = total_ticks_;
   publish_truth(tick_stamp(k_), /*end_of_run=*/true);
-  phase_ = Phase::kDone;
-  finish_wall_ = ros::WallTime::now();
-  stats_.wall_time_s = (finish_wall_ - start_wall_).toSec();
-  if (ack_timer_armed_) {
-    ack_timer_armed_ = false;
-    ack_timer_.stop();
-  }
+  const ros::WallTime now = ros::WallTime::now();
+  lifecycle_->finish(now.toSec());
+  stats_.wall_time_s = (now - start_wall_).toSec();
+  ack_timer_.stop();
   log_table();
   if (opt_.shutdown_when_done) {
     // Repeats: with a recorder it waits for recorder/closed.
@@ -696,29 +688,30 @@ void TableSimRos::publish_truth(const ros::Time& stamp, bool end_of_run) {
 }
 
 void TableSimRos::log_table() const {
+  const TableSimStats counts = current_stats();
   std::ostringstream o;
-  const double simulated_s = static_cast<double>(stats_.ticks_done) * sc_.h_encoder_s;
+  const double simulated_s = static_cast<double>(counts.ticks_done) * sc_.h_encoder_s;
   char line[256];
   std::snprintf(line, sizeof(line),
                 "table_sim: %s, %s machine, seed %llu, %s: %.3f s simulated in %.3f s wall (%.2f x real time)\n",
                 sc_.name.c_str(), poi_motion::to_string(sc_.machine), static_cast<unsigned long long>(seed_),
-                opt_.lockstep ? "lock-step" : "wall clock", simulated_s, stats_.wall_time_s,
-                stats_.wall_time_s > 0.0 ? simulated_s / stats_.wall_time_s : 0.0);
+                opt_.lockstep ? "lock-step" : "wall clock", simulated_s, counts.wall_time_s,
+                counts.wall_time_s > 0.0 ? simulated_s / counts.wall_time_s : 0.0);
   o << line;
   std::snprintf(line, sizeof(line),
                 "  measurements: %llu published, %llu acked, %llu late, %llu frames dropped without a vision node; ack waits %llu; "
                 "commands: %llu stale, %llu missed, %llu non-finite",
-                static_cast<unsigned long long>(stats_.measurements_published),
-                static_cast<unsigned long long>(stats_.measurements_acked),
-                static_cast<unsigned long long>(stats_.late_measurements),
-                static_cast<unsigned long long>(stats_.frames_without_vision),
-                static_cast<unsigned long long>(stats_.ack_waits),
-                static_cast<unsigned long long>(stats_.stale_commands),
-                static_cast<unsigned long long>(stats_.missed_commands),
-                static_cast<unsigned long long>(stats_.bad_commands));
+                static_cast<unsigned long long>(counts.measurements_published),
+                static_cast<unsigned long long>(counts.measurements_acked),
+                static_cast<unsigned long long>(counts.late_measurements),
+                static_cast<unsigned long long>(counts.frames_without_vision),
+                static_cast<unsigned long long>(counts.ack_waits),
+                static_cast<unsigned long long>(counts.stale_commands),
+                static_cast<unsigned long long>(counts.missed_commands),
+                static_cast<unsigned long long>(counts.bad_commands));
   o << line;
   if (!opt_.lockstep) {
-    std::snprintf(line, sizeof(line), "; worst tick-timer lateness %.3f ms", stats_.max_timer_lateness_s * 1e3);
+    std::snprintf(line, sizeof(line), "; worst tick-timer lateness %.3f ms", counts.max_timer_lateness_s * 1e3);
     o << line;
   }
   ROS_INFO("%s", o.str().c_str());
