@@ -16,7 +16,7 @@ set(POI_ROS_COMPONENTS roscpp std_msgs sensor_msgs diagnostic_msgs rosgraph_msgs
 find_package(catkin REQUIRED COMPONENTS message_generation ${POI_ROS_COMPONENTS})
 add_message_files(FILES
   SimTruth.msg ControllerTask.msg AccelerometerSample.msg EncoderSample.msg VisionMeasurement.msg ForceCommand.msg StateEstimate.msg TrialSummary.msg
-  TrialSample.msg TrialData.msg FeedforwardParams.msg LearningSummary.msg AppliedForce.msg)
+  LearningTask.msg SimTrialTruth.msg TrialData.msg FeedforwardParams.msg LearningSummary.msg AppliedForce.msg)
 add_action_files(FILES PlaceDies.action)
 generate_messages(DEPENDENCIES std_msgs sensor_msgs actionlib_msgs)
 catkin_package(
@@ -127,7 +127,7 @@ install(TARGETS poi_motion_ros
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION})
 install(FILES nodelet_plugins.xml DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
 install(DIRECTORY launch/ DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION}/launch)
-install(PROGRAMS scripts/send_job.py scripts/example_machine_driver.py scripts/ros_learning_report.py scripts/bench_ros_loop.py DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+install(PROGRAMS scripts/send_job.py scripts/example_machine_driver.py scripts/learning_evaluator.py scripts/bench_ros_loop.py DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 install(FILES scripts/poi_motion_msgs.py DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 
 # Single-process closed-loop runner.
@@ -211,6 +211,10 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
   add_rostest(test/vision_respawn.test ARGS bin_dir:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}
               DEPENDENCIES poi_run table_sim_node vision_node controller_node poi_motion_ros)
   add_rostest(test/learning.test ARGS bin_dir:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}
+              bag_dir:=${CMAKE_CURRENT_BINARY_DIR}/test_bags
+              DEPENDENCIES poi_learn poi_replay wirebonder_sim_node trial_controller_node rbf_ilc_node bag_recorder_node
+              poi_motion_ros)
+  add_rostest(test/learning_true.test ARGS bin_dir:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}
               bag_dir:=${CMAKE_CURRENT_BINARY_DIR}/test_bags
               DEPENDENCIES poi_learn poi_replay wirebonder_sim_node trial_controller_node rbf_ilc_node bag_recorder_node
               poi_motion_ros)

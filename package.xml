@@ -31,6 +31,7 @@
   <exec_depend>rospy</exec_depend>
   <exec_depend>roslaunch</exec_depend>
   <test_depend>rostest</test_depend>
+  <test_depend>tf2_msgs</test_depend>  <!-- the contract checks read /tf_static's type -->
   <depend>eigen</depend>
   <depend>yaml-cpp</depend>
   <depend>libopencv-dev</depend>

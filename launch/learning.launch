@@ -1,7 +1,8 @@
 <launch>
   <!-- Learning trials on the flexible machine of seed 001 (a wirebonder axis):
-       simulator, trial controller (PID on the encoder + eq. 19 feedforward)
-       and the offline RBF-ILC node, each a thin wrapper over the core with a
+       simulator (encoder and accelerometer out, force in), trial controller
+       (owns the trials: PID on the encoder + eq. 19 feedforward), the offline
+       RBF-ILC node and the simulation-only evaluator, each a thin wrapper over the core with a
        node and a nodelet shell.  Lock-step simulated time: the numbers equal
        poi_learn's.  The per-trial table lands in `report` (and the ILC node's
        CSV and MATLAB files beside it). -->
@@ -18,8 +19,6 @@
   <arg name="record" default="false"/>
   <arg name="bag" default="$(eval (report + '/learning.bag') if report != '' else '/tmp/poi_motion_learning.bag')"/>
   <arg name="shutdown_when_done" default="true"/>
-  <arg name="wait_for_summary" default="$(eval report != '')"/>
-  <arg name="summary_subscribers" default="1"/>  <!-- listeners of learning_summary trial 0 waits for -->
 
   <param name="/use_sim_time" value="true"/>
 
@@ -30,12 +29,9 @@
     <node pkg="nodelet" type="nodelet" name="wirebonder_sim" args="load poi_motion/WirebonderSimNodelet poi_manager --no-bond"
           output="screen" required="true">
       <param name="setup_file" value="$(arg setup)"/>
-      <param name="task" value="$(arg task)"/>
-      <param name="trials" value="$(arg trials)"/>
       <param name="seed" value="$(arg seed)"/>
       <param name="shutdown_when_done" value="$(arg shutdown_when_done)"/>
-      <param name="wait_for_summary_subscriber" value="$(arg wait_for_summary)"/>
-      <param name="min_summary_subscribers" value="$(arg summary_subscribers)"/>
+      <param name="wait_for_evaluator" value="true"/>
       <param name="wait_for_recorder" value="$(arg record)"/>
     </node>
     <node pkg="nodelet" type="nodelet" name="trial_controller" args="load poi_motion/TrialControllerNodelet poi_manager --no-bond"
@@ -44,6 +40,7 @@
       <param name="models_file" value="$(arg models)"/>
       <param name="learning_file" value="$(arg learning)"/>
       <param name="task" value="$(arg task)"/>
+      <param name="trials" value="$(arg trials)"/>
       <param name="learn" value="$(arg learn)"/>
     </node>
     <node if="$(arg learn)" pkg="nodelet" type="nodelet" name="rbf_ilc" args="load poi_motion/RbfIlcNodelet poi_manager --no-bond"
@@ -51,7 +48,7 @@
       <param name="setup_file" value="$(arg setup)"/>
       <param name="models_file" value="$(arg models)"/>
       <param name="learning_file" value="$(arg learning)"/>
-      <param name="error" value="$(arg error)"/>
+      <param name="error" type="str" value="$(arg error)"/>
       <param name="report" value="$(arg report)"/>
     </node>
   </group>
@@ -59,12 +56,9 @@
   <group unless="$(arg nodelets)">
     <node pkg="poi_motion" type="wirebonder_sim_node" name="wirebonder_sim" output="screen" required="true">
       <param name="setup_file" value="$(arg setup)"/>
-      <param name="task" value="$(arg task)"/>
-      <param name="trials" value="$(arg trials)"/>
       <param name="seed" value="$(arg seed)"/>
       <param name="shutdown_when_done" value="$(arg shutdown_when_done)"/>
-      <param name="wait_for_summary_subscriber" value="$(arg wait_for_summary)"/>
-      <param name="min_summary_subscribers" value="$(arg summary_subscribers)"/>
+      <param name="wait_for_evaluator" value="true"/>
       <param name="wait_for_recorder" value="$(arg record)"/>
     </node>
     <node pkg="poi_motion" type="trial_controller_node" name="trial_controller" output="screen" required="true">
@@ -72,18 +66,21 @@
       <param name="models_file" value="$(arg models)"/>
       <param name="learning_file" value="$(arg learning)"/>
       <param name="task" value="$(arg task)"/>
+      <param name="trials" value="$(arg trials)"/>
       <param name="learn" value="$(arg learn)"/>
     </node>
     <node if="$(arg learn)" pkg="poi_motion" type="rbf_ilc_node" name="rbf_ilc" output="screen" required="true">
       <param name="setup_file" value="$(arg setup)"/>
       <param name="models_file" value="$(arg models)"/>
       <param name="learning_file" value="$(arg learning)"/>
-      <param name="error" value="$(arg error)"/>
+      <param name="error" type="str" value="$(arg error)"/>
       <param name="report" value="$(arg report)"/>
     </node>
   </group>
 
-  <node if="$(eval report != '')" pkg="poi_motion" type="ros_learning_report.py" name="learning_report" output="screen">
+  <!-- Simulation only: scores each trial from the controller's trial/data and
+       the simulator's sim/trial_truth (sim/learning_summary; the table in `report`). -->
+  <node pkg="poi_motion" type="learning_evaluator.py" name="learning_evaluator" output="screen">
     <param name="folder" value="$(arg report)"/>
   </node>
 
@@ -93,16 +90,16 @@
     <node if="$(arg nodelets)" pkg="nodelet" type="nodelet" name="learning_recorder"
           args="load poi_motion/BagRecorderNodelet poi_manager --no-bond" output="screen" required="true">
       <param name="bag" value="$(arg bag)"/>
-      <param name="topics" value="trial/data feedforward learning_summary"/>
-      <param name="wait_for" value="trial/data learning_summary"/>
-      <param name="close_after" value="learning_summary"/>
+      <param name="topics" value="controller/trial trial/data feedforward sim/trial_truth sim/learning_summary"/>
+      <param name="wait_for" value="trial/data sim/learning_summary"/>
+      <param name="close_after" value="sim/learning_summary"/>
     </node>
     <node unless="$(arg nodelets)" pkg="poi_motion" type="bag_recorder_node" name="learning_recorder" output="screen"
           required="true">
       <param name="bag" value="$(arg bag)"/>
-      <param name="topics" value="trial/data feedforward learning_summary"/>
-      <param name="wait_for" value="trial/data learning_summary"/>
-      <param name="close_after" value="learning_summary"/>
+      <param name="topics" value="controller/trial trial/data feedforward sim/trial_truth sim/learning_summary"/>
+      <param name="wait_for" value="trial/data sim/learning_summary"/>
+      <param name="close_after" value="sim/learning_summary"/>
     </node>
   </group>
 </launch>

@@ -1,5 +1,6 @@
-# Per-trial errors of a learning run, from the simulator (which knows the
-# truth): the seed-001 figures of merit.
+# Per-trial errors of a learning run (simulation only: on sim/learning_summary,
+# from the learning evaluator, which pairs the controller's trial/data with the
+# simulator's sim/trial_truth): the seed-001 figures of merit.
 Header header
 uint32 trial               # 0-based trial index j
 uint64 samples             # N

@@ -108,7 +108,7 @@ def cases(component):
         "bag_recorder": ({"quiet_s": 99.5}, "quiet_s", ["quiet_s = 99.5: " + rng(0, 60)]),
         "evaluator": ({"min_summary_subscribers": 101}, "min_summary_subscribers",
                       ["min_summary_subscribers = 101: " + rng(0, 100)]),
-        "wirebonder_sim": ({"trials": 0}, "trials", ["trials = 0: must be an integer in [1, 10000]"]),
+        "wirebonder_sim": ({"seed": -1}, "seed", ["seed = -1: must be an integer >= 0"]),
         "trial_controller": ({"task": "third"}, "task", ["task = 'third': must be 'default' or 'second'"]),
         "rbf_ilc": ({"error": "imagined"}, "error", ["error = 'imagined': must be 'encoder', 'fused' or 'true'"]),
     }[component]

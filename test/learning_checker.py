@@ -1,7 +1,8 @@
 #!/usr/bin/python3
-"""rostest checker of the learning loop (launch/learning.launch): five RBF-ILC
-trials on the flexible machine, minimising the fused estimate of the point of
-interest.
+"""rostest checker of the learning loop (launch/learning.launch): ~trials
+(default 5) RBF-ILC trials on the flexible machine, minimising ~error (default
+fused: the fused estimate of the point of interest; true: the simulator's
+truth, which the RBF-ILC node takes from sim/trial_truth).
 
 - The true POI error 2-norm falls monotonically, within 1 % of the previous
   trial (noise), and trial 4 is at least 5x below trial 0.
@@ -24,7 +25,8 @@ import rostest
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from pipeline_checker import import_messages  # noqa: E402,F401
 
-TRIALS = 5
+TRIALS = 5  # set from ~trials in main
+ERROR = "fused"  # set from ~error in main
 # poi_learn, the offline RBF-ILC node and poi_replay on five trials: about 1 s
 # here (measured); a loaded shared machine may take 100x as long, not more.
 SUBPROCESS_TIMEOUT_S = 120
@@ -36,18 +38,36 @@ def read_csv(path):
         return list(csv.DictReader(f))
 
 
+class Row:
+    """A learning_summary.csv row with LearningSummary's field names."""
+
+    def __init__(self, r):
+        self.trial = int(r["trial"])
+        for k in ("ez_true_2norm_m", "ez_true_peak_m", "ey_2norm_m", "ey_peak_m"):
+            setattr(self, k, float(r[k]))
+
+
 class Learning(unittest.TestCase):
     def test_five_trials(self):
         import_messages()
         from poi_motion.msg import LearningSummary
-        rows = []
-        rospy.Subscriber("/learning_summary", LearningSummary, rows.append, queue_size=100)
+        from std_msgs.msg import UInt64
         timeout = rospy.get_param("~timeout_s", 200.0)
         t0 = time.time()
-        while not (rows and rows[-1].last) and time.time() - t0 < timeout and not rospy.is_shutdown():
-            time.sleep(0.05)
-        self.assertTrue(rows and rows[-1].last, "no final learning summary within %.0f s" % timeout)
+        # The evaluator scores every trial (sim/evaluation_done, latched) and
+        # writes them all to learning_summary.csv; its last one is latched.
+        done = rospy.wait_for_message("/sim/evaluation_done", UInt64, timeout=timeout)
+        self.assertEqual(done.data, TRIALS)
+        last = rospy.wait_for_message("/sim/learning_summary", LearningSummary, timeout=10)
+        self.assertTrue(last.last)
+        self.assertEqual(last.trial, TRIALS - 1)
+        report = rospy.get_param("~report")
+        rows = [Row(r) for r in read_csv(os.path.join(report, "learning_summary.csv"))]
         self.assertEqual([m.trial for m in rows], list(range(TRIALS)))
+        self.assertEqual(rows[-1].ez_true_2norm_m, last.ez_true_2norm_m)
+        # The machine publishes sensors only; no truth outside sim/ (the graph is still up).
+        import contract_check
+        contract_check.assert_no_truth_outside_sim(self)
         ez = [m.ez_true_2norm_m for m in rows]
         print("true POI error 2-norm per trial [um]: " + " ".join("%.3f" % (e * 1e6) for e in ez))
         for j in range(1, TRIALS):
@@ -60,10 +80,10 @@ class Learning(unittest.TestCase):
         with tempfile.TemporaryDirectory() as tmp:
             subprocess.run([os.path.join(bin_dir, "poi_learn"), "--setup", src + "/config/flexible_machine.yaml",
                             "--models", src + "/config/flexible_models.yaml", "--learning",
-                            src + "/config/flexible_learning.yaml", "--trials", str(TRIALS), "--signals", "fused",
+                            src + "/config/flexible_learning.yaml", "--trials", str(TRIALS), "--signals", ERROR,
                             "--sections", "1", "--out", tmp, "--quiet"], check=True, capture_output=True,
                            timeout=SUBPROCESS_TIMEOUT_S)
-            ref = [r for r in read_csv(os.path.join(tmp, "learning_trials.csv")) if r["variant"] == "rbf_fused"]
+            ref = [r for r in read_csv(os.path.join(tmp, "learning_trials.csv")) if r["variant"] == "rbf_" + ERROR]
         self.assertEqual(len(ref), TRIALS)
         for m, r in zip(rows, ref):
             self.assertAlmostEqual(m.ez_true_2norm_m, float(r["ez_true_2norm_m"]), delta=1e-12 * float(r["ez_true_2norm_m"]))
@@ -71,7 +91,6 @@ class Learning(unittest.TestCase):
 
         print("%.1f s: poi_learn compared" % (time.time() - t0))
         # The ILC node's report, complete once the last trial's update is written.
-        report = rospy.get_param("~report")
         live = []
         while time.time() - t0 < timeout and len(live) < TRIALS:
             try:
@@ -88,15 +107,20 @@ class Learning(unittest.TestCase):
 
         # Relearning from the recorded bag gives the same theta_{j+1}.
         bag = rospy.get_param("~bag")
-        from std_msgs.msg import UInt64
         print("%.1f s: waiting for the bag" % (time.time() - t0))
         rospy.wait_for_message("/recorder/closed", UInt64, timeout=60)
         print("%.1f s: bag closed" % (time.time() - t0))
         with tempfile.TemporaryDirectory() as tmp:
+            # The learning file with the run's error (a command-line _error:=true would be a bool).
+            learning_file = os.path.join(tmp, "learning.yaml")
+            with open(src + "/config/flexible_learning.yaml") as f:
+                text = f.read()
+            with open(learning_file, "w") as f:
+                f.write(text.replace("error: fused", "error: " + ERROR))
             p = subprocess.run([os.path.join(bin_dir, "rbf_ilc_node"), "__name:=rbf_ilc_offline",
                                 "_setup_file:=" + src + "/config/flexible_machine.yaml",
                                 "_models_file:=" + src + "/config/flexible_models.yaml",
-                                "_learning_file:=" + src + "/config/flexible_learning.yaml",
+                                "_learning_file:=" + learning_file,
                                 "_bag:=" + bag, "_report:=" + tmp], capture_output=True, text=True,
                                timeout=SUBPROCESS_TIMEOUT_S)
             self.assertEqual(p.returncode, 0, p.stdout + p.stderr)
@@ -114,7 +138,7 @@ class Learning(unittest.TestCase):
             theta_file = os.path.join(tmp, "theta.yaml")
             subprocess.run([os.path.join(bin_dir, "poi_replay"), "--bag", bag, "--setup",
                             src + "/config/flexible_machine.yaml", "--models", src + "/config/flexible_models.yaml",
-                            "--learning", src + "/config/flexible_learning.yaml", "--error", "fused",
+                            "--learning", src + "/config/flexible_learning.yaml", "--error", ERROR,
                             "--write-theta", theta_file], check=True, capture_output=True, text=True,
                            timeout=SUBPROCESS_TIMEOUT_S)
             with open(theta_file) as f:
@@ -128,4 +152,6 @@ class Learning(unittest.TestCase):
 
 if __name__ == "__main__":
     rospy.init_node("learning_checker")
+    TRIALS = int(rospy.get_param("~trials", TRIALS))
+    ERROR = str(rospy.get_param("~error", ERROR))
     rostest.rosrun("poi_motion", "learning_checker", Learning, sys.argv)

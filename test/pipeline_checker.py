@@ -172,6 +172,13 @@ class Pipeline(unittest.TestCase):
     def tearDownClass(cls):
         cls.tmp.cleanup()
 
+    # -- the topic contract --------------------------------------------------
+
+    def test_no_truth_outside_sim_and_no_plan_in_sensors(self):
+        import contract_check
+        n = contract_check.assert_no_truth_outside_sim(self)
+        print("topic contract: %d topics outside sim/ carry no truth; sensor topics carry no plan" % n)
+
     # -- the bag is complete ------------------------------------------------
 
     def test_bag_has_one_message_per_tick(self):

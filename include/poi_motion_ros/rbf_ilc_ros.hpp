@@ -5,8 +5,12 @@
 // the controller for the next trial.
 //
 // Live     subscribes trial/data (poi_motion/TrialData); publishes feedforward
-//          (poi_motion/FeedforwardParams, trial = j + 1).
-// From a bag  ~bag: reads every trial/data message of a recorded bag instead,
+//          (poi_motion/FeedforwardParams, trial = j + 1).  Only when it is
+//          asked to minimise the true error (~error true, a simulation-only
+//          baseline) or to write a report does it also take the simulator's
+//          sim/trial_truth (poi_motion/SimTrialTruth); with ~error true each
+//          update waits for the trial's truth.
+// From a bag  ~bag: reads every trial/data (and sim/trial_truth) message of a recorded bag instead,
 //          computes theta_{j+1} for each, writes the report and stops (the node
 //          then exits; as a nodelet it stays idle).
 // Report   ~report (folder, optional; created): after every trial
@@ -23,11 +27,13 @@
 #pragma once
 
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <string>
 #include <vector>
 
+#include <poi_motion/SimTrialTruth.h>
 #include <poi_motion/TrialData.h>
 #include <ros/ros.h>
 
@@ -36,15 +42,17 @@
 
 namespace poi_motion_ros {
 
-//! The learning inputs held by a TrialData message (pointers into it: the
-//! message must outlive the result).  z_true_m is null when the message has none.
-poi_motion::TrialSignals trial_signals(const poi_motion::TrialData& d);
+//! The learning inputs held by a TrialData message (pointers into it and into
+//! z_true_m: both must outlive the result).  z_true_m: the simulation's truth
+//! of the trial (sim/trial_truth), or null / empty when there is none.
+poi_motion::TrialSignals trial_signals(const poi_motion::TrialData& d, const std::vector<double>* z_true_m = nullptr);
 //! The feedforward parameters that produced the trial (theta_j, Kv, Ka).
 poi_motion::FeedforwardParameters trial_parameters(const poi_motion::TrialData& d);
 
 //! One trial as the node saw it.
 struct IlcTrialRecord {
   poi_motion::TrialData data;
+  std::vector<double> z_true_m;  //!< from sim/trial_truth, when asked for (else empty)
   poi_motion::LearningUpdate update;
   double update_s = 0.0;  //!< wall time of the update [s]
 };
@@ -65,8 +73,12 @@ class RbfIlcRos {
 
  private:
   void on_trial(const poi_motion::TrialData::ConstPtr& msg);
+  void on_truth(const poi_motion::SimTrialTruth::ConstPtr& msg);
+  //! With mutex_ held: the update of the pending trial when it has what it
+  //! needs (its truth, when learning from the true error); publishes theta_{j+1}.
+  void try_update();
   //! The update of one trial; with mutex_ held.  Returns theta_{j+1}.
-  poi_motion::FeedforwardParameters process(const poi_motion::TrialData& d);
+  poi_motion::FeedforwardParameters process(const poi_motion::TrialData& d, const std::vector<double>& z_true_m);
   void write_report() const;
 
   ros::NodeHandle nh_, pnh_;
@@ -77,8 +89,11 @@ class RbfIlcRos {
   mutable std::mutex mutex_;
   std::vector<IlcTrialRecord> records_;
 
+  bool needs_truth_ = false;   //!< the true error is minimised: wait for sim/trial_truth
+  poi_motion::TrialData::ConstPtr pending_;  //!< trial data waiting for its truth
+  std::map<std::uint32_t, std::vector<double>> truths_;  //!< sim/trial_truth by trial, not yet used
   ros::Publisher ff_pub_;
-  ros::Subscriber data_sub_;
+  ros::Subscriber data_sub_, truth_sub_;
 };
 
 }  // namespace poi_motion_ros

@@ -3,17 +3,26 @@
 // f_j = Kv r' + Ka r'' + A(theta_j) B(theta_j)^-1 r'', computed once per trial
 // (poi_motion::PoiLearner::feedforward, the code poi_learn uses).
 //
-// Subscribes  trial/sample (poi_motion/TrialSample), one per sample k of trial j;
+// The controller owns the job: ~trials trials of the task, each announced on
+// controller/trial before its first sample.  The machine only sends sensors
+// and takes commands (README, "Topic contract").
+//
+// Subscribes  encoder (poi_motion/EncoderSample) one per tick;
+//             accelerometer (poi_motion/AccelerometerSample) at the point of interest, same ticks;
 //             feedforward (poi_motion/FeedforwardParams) theta_{j+1} from the RBF-ILC node.
-// Publishes   command (poi_motion/ForceCommand, tick = j N + k): u = C (r_k - y_k) + f_k;
-//             trial/data (poi_motion/TrialData) after the last sample of a trial;
-//             trial/ready (std_msgs/UInt32, latched): the trial whose feedforward is
-//             in place; the simulator starts trial j only after ready >= j.
+// Publishes   command (poi_motion/ForceCommand, tick = the encoder's): in a trial
+//             u = C (r_k - y_k) + f_k, between trials and after the job the PID holds
+//             the last reference (no feedforward);
+//             controller/trial (poi_motion/LearningTask, latched): trial j begins at tick k0;
+//             trial/data (poi_motion/TrialData, latched) after the last sample of a trial.
+// Trial j begins at the tick after the announcement (in lock-step the machine
+// waits for it; on a running machine it is the next encoder sample).
 // Feedforward switches only at a trial boundary: theta_{j+1} is applied from
-// sample 0 of trial j+1 (with ~learn false the controller reuses theta_j
-// and announces the next trial at once).  The PID starts from rest each trial.
+// sample 0 of trial j+1 (with ~learn false the controller reuses theta_j and
+// announces the next trial at once).  The PID starts from rest each trial.
 // Parameters  ~setup_file, ~models_file, ~learning_file (required), ~task
-//             ("default" | "second"), ~learn (bool, default true),
+//             ("default" | "second"), ~trials (int in [1, 10000], default 5),
+//             ~learn (bool, default true),
 //             ~initial_theta (list of numbers; default: 0, the rigid-body start).
 //
 // Threading: callbacks lock one mutex.  Not real-time safe per trial (the
@@ -24,10 +33,12 @@
 #include <cstdint>
 #include <memory>
 #include <mutex>
+#include <string>
 #include <vector>
 
+#include <poi_motion/AccelerometerSample.h>
+#include <poi_motion/EncoderSample.h>
 #include <poi_motion/FeedforwardParams.h>
-#include <poi_motion/TrialSample.h>
 #include <ros/ros.h>
 
 #include "poi_motion/control/pid.hpp"
@@ -45,10 +56,13 @@ class TrialControllerRos {
   TrialControllerRos& operator=(const TrialControllerRos&) = delete;
 
  private:
-  void on_sample(const poi_motion::TrialSample::ConstPtr& msg);
+  void on_encoder(const poi_motion::EncoderSample::ConstPtr& msg);
+  void on_accelerometer(const poi_motion::AccelerometerSample::ConstPtr& msg);
   void on_feedforward(const poi_motion::FeedforwardParams::ConstPtr& msg);
-  void prepare_trial(std::uint32_t j, const poi_motion::FeedforwardParameters& p);  //!< with mutex_ held
+  //! With mutex_ held: f_j, the PID from rest, announces trial j at next_tick_.
+  void begin_trial(std::uint32_t j, const poi_motion::FeedforwardParameters& p);
   void publish_trial_data();
+  void publish_command(const std_msgs::Header& sample, std::uint64_t tick, double u);
 
   ros::NodeHandle nh_, pnh_;
   poi_motion::FlexibleSetup setup_;
@@ -56,17 +70,23 @@ class TrialControllerRos {
   std::string task_name_;
   std::unique_ptr<poi_motion::PoiLearner> learner_;
   bool learn_ = true;
+  std::uint32_t trials_ = 5;
 
   std::mutex mutex_;
   poi_motion::Pid pid_;
-  std::uint32_t trial_ = 0;            //!< trial whose feedforward is in place
+  std::uint32_t trial_ = 0;            //!< trial in progress, or the last one done
+  bool running_ = false;               //!< in trial_ (else holding: between trials or after the job)
+  std::uint64_t first_tick_ = 0;       //!< tick of sample 0 of trial_
+  std::uint64_t next_tick_ = 0;        //!< the tick the machine sends next (where a trial begins)
   poi_motion::FeedforwardParameters p_;
   std::vector<double> f_;              //!< f_j
-  std::vector<double> y_, acc_, z_true_;
-  std::size_t next_k_ = 0;             //!< next expected sample
+  std::vector<double> y_, acc_;
+  std::size_t next_k_ = 0;             //!< next expected sample of the trial
+  std::size_t acc_received_ = 0;
+  std::uint64_t ignored_samples_ = 0;
 
-  ros::Publisher command_pub_, data_pub_, ready_pub_;
-  ros::Subscriber sample_sub_, ff_sub_;
+  ros::Publisher command_pub_, data_pub_, task_pub_;
+  ros::Subscriber encoder_sub_, accel_sub_, ff_sub_;
 };
 
 }  // namespace poi_motion_ros

@@ -40,6 +40,7 @@
 #include <poi_motion/EncoderSample.h>
 #include <poi_motion/ForceCommand.h>
 #include <poi_motion/SimTruth.h>
+#include <poi_motion/SimTrialTruth.h>
 #include <poi_motion/StateEstimate.h>
 #include <poi_motion/TrialData.h>
 #include <poi_motion/VisionMeasurement.h>
@@ -306,14 +307,21 @@ int run_learning(const std::string& bag_path, const std::map<std::string, std::s
   rosbag::Bag bag(bag_path, rosbag::bagmode::Read);
   poi_motion::TrialData::ConstPtr last;
   std::size_t trials = 0;
-  for (const rosbag::MessageInstance& m : rosbag::View(bag, rosbag::TopicQuery("/trial/data"))) {
+  std::map<std::uint32_t, std::vector<double>> truth;  // sim/trial_truth by trial (simulation only)
+  for (const rosbag::MessageInstance& m :
+       rosbag::View(bag, rosbag::TopicQuery(std::vector<std::string>{"/trial/data", "/sim/trial_truth"}))) {
     if (auto d = m.instantiate<poi_motion::TrialData>()) {
       last = d;
       ++trials;
+    } else if (auto t = m.instantiate<poi_motion::SimTrialTruth>()) {
+      truth[t->trial] = t->z_true_m;
     }
   }
   if (!last) throw std::runtime_error(bag_path + ": no /trial/data messages (record a learning run with record:=true)");
-  const LearningUpdate u = learner.update(poi_motion_ros::trial_signals(*last), poi_motion_ros::trial_parameters(*last));
+  const auto z = truth.find(last->trial);
+  const LearningUpdate u = learner.update(
+      poi_motion_ros::trial_signals(*last, z == truth.end() ? nullptr : &z->second),
+      poi_motion_ros::trial_parameters(*last));
   std::printf("poi_replay: %zu trials in %s; trial %u -> theta for trial %u (%s, J %.4g -> %.4g, minimising %s):\n",
               trials, bag_path.c_str(), last->trial, last->trial + 1, u.status.c_str(), u.cost_initial,
               u.cost_final, to_string(cfg.signal));

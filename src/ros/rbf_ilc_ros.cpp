@@ -9,6 +9,7 @@
 #include <poi_motion/FeedforwardParams.h>
 #include <rosbag/bag.h>
 #include <rosbag/view.h>
+#include <poi_motion/SimTrialTruth.h>
 
 #include "poi_motion/io/mat_file.hpp"
 #include "poi_motion/validation.hpp"
@@ -16,7 +17,7 @@
 
 namespace poi_motion_ros {
 
-poi_motion::TrialSignals trial_signals(const poi_motion::TrialData& d) {
+poi_motion::TrialSignals trial_signals(const poi_motion::TrialData& d, const std::vector<double>* z_true_m) {
   poi_motion::TrialSignals s;
   s.r_m = &d.r_m;
   s.v_ref_m_per_s = &d.v_ref_m_per_s;
@@ -24,7 +25,7 @@ poi_motion::TrialSignals trial_signals(const poi_motion::TrialData& d) {
   s.f_n = &d.f_n;
   s.y_m = &d.y_m;
   s.acc_m_per_s2 = &d.acc_m_per_s2;
-  s.z_true_m = d.z_true_m.empty() ? nullptr : &d.z_true_m;
+  s.z_true_m = z_true_m && !z_true_m->empty() ? z_true_m : nullptr;
   return s;
 }
 
@@ -53,37 +54,51 @@ RbfIlcRos::RbfIlcRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pn
   report_ = optional_param<std::string>(pnh_, "report", "", "a folder path");
   bag_ = optional_param<std::string>(pnh_, "bag", "", "a .bag path");
   if (!report_.empty()) std::filesystem::create_directories(report_);
+  needs_truth_ = cfg.signal == poi_motion::LearningSignal::kTrue;
   if (!bag_.empty()) {
     rosbag::Bag bag(bag_, rosbag::bagmode::Read);  // throws rosbag::BagException naming the file
-    rosbag::View view(bag, rosbag::TopicQuery(std::vector<std::string>{nh_.resolveName("trial/data")}));
-    std::lock_guard<std::mutex> lock(mutex_);
+    const std::string data_topic = nh_.resolveName("trial/data"), truth_topic = nh_.resolveName("sim/trial_truth");
+    std::vector<poi_motion::TrialData::ConstPtr> trials;
+    rosbag::View view(bag, rosbag::TopicQuery(std::vector<std::string>{data_topic, truth_topic}));
     for (const rosbag::MessageInstance& m : view) {
-      const poi_motion::TrialData::ConstPtr d = m.instantiate<poi_motion::TrialData>();
-      if (d) process(*d);
+      if (const poi_motion::TrialData::ConstPtr d = m.instantiate<poi_motion::TrialData>()) trials.push_back(d);
+      if (const poi_motion::SimTrialTruth::ConstPtr t = m.instantiate<poi_motion::SimTrialTruth>())
+        truths_[t->trial] = t->z_true_m;
+    }
+    std::lock_guard<std::mutex> lock(mutex_);
+    for (const poi_motion::TrialData::ConstPtr& d : trials) {
+      const auto t = truths_.find(d->trial);
+      process(*d, t == truths_.end() ? std::vector<double>{} : t->second);
     }
     ROS_INFO("rbf_ilc: %zu trials from %s", records_.size(), bag_.c_str());
     write_report();
     return;
   }
   ff_pub_ = nh_.advertise<poi_motion::FeedforwardParams>("feedforward", 10, /*latch=*/true);
+  if (needs_truth_ || !report_.empty()) truth_sub_ = nh_.subscribe("sim/trial_truth", 10, &RbfIlcRos::on_truth, this);
   data_sub_ = nh_.subscribe("trial/data", 10, &RbfIlcRos::on_trial, this);
   ROS_INFO("rbf_ilc: %s, minimising the %s error, k_max %d%s%s", poi_motion::to_string(learner_->config().method),
            poi_motion::to_string(learner_->config().signal), learner_->config().k_max,
            report_.empty() ? "" : "; report in ", report_.c_str());
 }
 
-RbfIlcRos::~RbfIlcRos() { data_sub_.shutdown(); }
+RbfIlcRos::~RbfIlcRos() {
+  data_sub_.shutdown();
+  truth_sub_.shutdown();
+}
 
 std::size_t RbfIlcRos::trials() const {
   std::lock_guard<std::mutex> lock(mutex_);
   return records_.size();
 }
 
-poi_motion::FeedforwardParameters RbfIlcRos::process(const poi_motion::TrialData& d) {
+poi_motion::FeedforwardParameters RbfIlcRos::process(const poi_motion::TrialData& d,
+                                                     const std::vector<double>& z_true_m) {
   IlcTrialRecord rec;
   rec.data = d;
+  rec.z_true_m = z_true_m;
   const auto t0 = std::chrono::steady_clock::now();
-  rec.update = learner_->update(trial_signals(d), trial_parameters(d));
+  rec.update = learner_->update(trial_signals(d, &rec.z_true_m), trial_parameters(d));
   rec.update_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   records_.push_back(std::move(rec));
   const IlcTrialRecord& r = records_.back();
@@ -92,11 +107,43 @@ poi_motion::FeedforwardParameters RbfIlcRos::process(const poi_motion::TrialData
   return r.update.next;
 }
 
+void RbfIlcRos::on_truth(const poi_motion::SimTrialTruth::ConstPtr& msg) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  // A trial already processed (the report only wants it) gets it now.
+  for (IlcTrialRecord& r : records_) {
+    if (r.data.trial == msg->trial && r.z_true_m.empty()) {
+      r.z_true_m = msg->z_true_m;
+      write_report();
+      return;
+    }
+  }
+  truths_[msg->trial] = msg->z_true_m;
+  // Bounded: truths of trials whose data never came are dropped, oldest first.
+  while (truths_.size() > 16) truths_.erase(truths_.begin());
+  try_update();
+}
+
 void RbfIlcRos::on_trial(const poi_motion::TrialData::ConstPtr& msg) {
   std::lock_guard<std::mutex> lock(mutex_);
+  if (pending_) ROS_WARN("rbf_ilc: trial %u replaced trial %u, still waiting for its truth", msg->trial, pending_->trial);
+  pending_ = msg;
+  try_update();
+}
+
+void RbfIlcRos::try_update() {
+  if (!pending_) return;
+  const auto t = truths_.find(pending_->trial);
+  if (needs_truth_ && t == truths_.end()) return;  // sim/trial_truth of this trial not in yet
+  const poi_motion::TrialData::ConstPtr msg = pending_;
+  pending_.reset();
+  std::vector<double> z_true;
+  if (t != truths_.end()) {
+    z_true = std::move(t->second);
+    truths_.erase(t);
+  }
   poi_motion::FeedforwardParameters next;
   try {
-    next = process(*msg);
+    next = process(*msg, z_true);
   } catch (const std::exception& e) {
     // Bad trial data: say so and hand back theta_j (the controller keeps going).
     ROS_ERROR("rbf_ilc: trial %u: %s; theta unchanged", msg->trial, e.what());
@@ -144,7 +191,7 @@ void RbfIlcRos::write_report() const {
         s << d.trial << ',' << static_cast<double>(k) * d.h_s << ',' << d.r_m[k] << ',' << d.v_ref_m_per_s[k] << ','
           << d.a_ref_m_per_s2[k] << ',' << d.f_n[k] << ',' << d.y_m[k] << ',' << d.acc_m_per_s2[k] << ','
           << r.update.z_hat_m[k] << ',' << r.update.error_m[k] << ','
-          << (k < d.z_true_m.size() ? d.z_true_m[k] : std::nan("")) << '\n';
+          << (k < r.z_true_m.size() ? r.z_true_m[k] : std::nan("")) << '\n';
       }
     }
     poi_motion::MatWriter mat(report_ + "/learning.mat");
@@ -169,7 +216,7 @@ void RbfIlcRos::write_report() const {
       a.push_back(r.data.acc_m_per_s2);
       zh.push_back(r.update.z_hat_m);
       e.push_back(r.update.error_m);
-      if (!r.data.z_true_m.empty()) z.push_back(r.data.z_true_m);
+      if (r.z_true_m.size() == r.data.r_m.size()) z.push_back(r.z_true_m);
       put(j, r.data.kv_n_s_per_m, r.data.ka_kg, r.data.theta.data(), std::min(n_theta, r.data.theta.size()));
     }
     const poi_motion::FeedforwardParameters& last = records_.back().update.next;
