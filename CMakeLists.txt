@@ -11,12 +11,12 @@ option(POI_MOTION_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
 # catkin describes the package to ROS and builds the wrapper; the core
 # library below never links it.
 set(POI_ROS_COMPONENTS roscpp std_msgs sensor_msgs diagnostic_msgs rosgraph_msgs nodelet tf2_ros cv_bridge
-    actionlib actionlib_msgs
+    actionlib actionlib_msgs std_srvs
     image_transport rosbag topic_tools)
 find_package(catkin REQUIRED COMPONENTS message_generation ${POI_ROS_COMPONENTS})
 add_message_files(FILES
   SimTruth.msg ControllerTask.msg AccelerometerSample.msg EncoderSample.msg VisionMeasurement.msg ForceCommand.msg StateEstimate.msg TrialSummary.msg
-  LearningTask.msg SimTrialTruth.msg TrialData.msg FeedforwardParams.msg LearningSummary.msg AppliedForce.msg)
+  LearningTask.msg SimTrialTruth.msg TrialData.msg FeedforwardParams.msg LearningSummary.msg AppliedForce.msg SupervisorStatus.msg)
 add_action_files(FILES PlaceDies.action)
 generate_messages(DEPENDENCIES std_msgs sensor_msgs actionlib_msgs)
 catkin_package(
@@ -50,6 +50,7 @@ add_library(poi_motion_core
   src/control/reference_task.cpp
   src/control/basis_ilc.cpp
   src/control/poi_controller.cpp
+  src/control/supervisor.cpp
   src/vision/die_localizer.cpp
   src/identification/frf.cpp
   src/identification/plant_models.cpp
@@ -127,7 +128,7 @@ install(TARGETS poi_motion_ros
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION})
 install(FILES nodelet_plugins.xml DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
 install(DIRECTORY launch/ DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION}/launch)
-install(PROGRAMS scripts/send_job.py scripts/example_machine_driver.py scripts/learning_evaluator.py scripts/bench_ros_loop.py DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+install(PROGRAMS scripts/run_launch.py scripts/send_job.py scripts/example_machine_driver.py scripts/learning_evaluator.py scripts/bench_ros_loop.py DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 install(FILES scripts/poi_motion_msgs.py DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 
 # Single-process closed-loop runner.
@@ -176,6 +177,8 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
   poi_add_gtest(test_die_localizer test/test_die_localizer.cpp)
   poi_add_gtest(test_mat_file test/test_mat_file.cpp)
   poi_add_gtest(test_lockstep test/test_lockstep.cpp)
+  poi_add_gtest(test_supervisor test/test_supervisor.cpp)
+  poi_add_gtest(test_supervised_loop test/test_supervised_loop.cpp)
 
   # Independent oracles in Python (SciPy): /usr/bin/python3 has SciPy, the
   # pyenv python3 first on PATH does not.
@@ -190,6 +193,8 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
   add_test(NAME test_layout
     COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_layout.py ${CMAKE_CURRENT_SOURCE_DIR}
             $<TARGET_FILE:poi_motion_core>)
+  # run_launch.py: the scripts' roslaunch fails when a node crashed or the run stopped short.
+  add_test(NAME test_run_launch COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_run_launch.py)
   add_test(NAME test_complementary_scipy
     COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_complementary_scipy.py
             $<TARGET_FILE:poi_filter_tool>)
@@ -219,6 +224,7 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
               DEPENDENCIES poi_learn poi_replay wirebonder_sim_node trial_controller_node rbf_ilc_node bag_recorder_node
               poi_motion_ros)
   add_rostest(test/hardware.test DEPENDENCIES vision_node controller_node poi_motion_ros)
+  add_rostest(test/attack.test DEPENDENCIES table_sim_node controller_node evaluator_node poi_motion_ros)
   add_rostest(test/bad_param.test ARGS bin_dir:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}
               DEPENDENCIES table_sim_node vision_node controller_node bag_recorder_node wirebonder_sim_node
               trial_controller_node rbf_ilc_node poi_motion_ros)

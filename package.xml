@@ -28,6 +28,7 @@
   <depend>topic_tools</depend>
   <depend>actionlib</depend>
   <depend>actionlib_msgs</depend>
+  <depend>std_srvs</depend>
   <exec_depend>rospy</exec_depend>
   <exec_depend>roslaunch</exec_depend>
   <test_depend>rostest</test_depend>

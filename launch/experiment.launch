@@ -21,7 +21,8 @@
   <arg name="vision_respawn" default="false"/>    <!-- nodes only: restart a vision node that died -->
   <arg name="ack_timeout_s" default="5"/>
   <arg name="summary_listeners" default="0"/>   <!-- hold tick 0 until this many nodes besides the recorder listen to sim/trial_summary -->          <!-- lock-step: wall time a live vision pipeline may take per frame -->
-  <arg name="bag" default="$(eval (report + '/run.bag') if report != '' else '/tmp/poi_motion.bag')"/>  <!-- default: the report folder's run.bag -->
+  <!-- default: the report folder's run.bag, else a folder of its own per run under ROS_HOME (never a fixed name in a shared folder) -->
+  <arg name="bag" default="$(eval (report + '/run.bag') if report != '' else optenv('ROS_HOME', env('HOME') + '/.ros') + '/poi_motion/' + anon('run') + '/run.bag')"/>
 
   <include if="$(eval experiment == 'learning')" file="$(find poi_motion)/launch/learning.launch">
     <arg name="trials" value="$(arg trials)"/>

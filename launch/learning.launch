@@ -17,7 +17,7 @@
   <arg name="nodelets" default="true"/>
   <arg name="report" default=""/>
   <arg name="record" default="false"/>
-  <arg name="bag" default="$(eval (report + '/learning.bag') if report != '' else '/tmp/poi_motion_learning.bag')"/>
+  <arg name="bag" default="$(eval (report + '/learning.bag') if report != '' else optenv('ROS_HOME', env('HOME') + '/.ros') + '/poi_motion/' + anon('learning') + '/learning.bag')"/>
   <arg name="shutdown_when_done" default="true"/>
 
   <param name="/use_sim_time" value="true"/>

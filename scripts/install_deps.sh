@@ -20,7 +20,7 @@ PACKAGES=(
   libnodeletlib-dev libnodelet-dev libtf2-ros-dev libcv-bridge-dev libimage-transport-dev
   ros-message-generation ros-message-runtime libstd-msgs-dev libsensor-msgs-dev libdiagnostic-msgs-dev
   libgeometry-msgs-dev libros-rosgraph-msgs-dev python3-roslaunch
-  libactionlib-dev libactionlib-msgs-dev ros-actionlib-msgs python3-actionlib python3-actionlib-msgs python3-tf2-msgs
+  libstd-srvs-dev python3-std-srvs libactionlib-dev libactionlib-msgs-dev ros-actionlib-msgs python3-actionlib python3-actionlib-msgs python3-tf2-msgs
   python3-opencv python3-sensor-msgs
 )
 

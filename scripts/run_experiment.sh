@@ -21,8 +21,10 @@ run="$POI_REPO/install/poi_motion/lib/poi_motion/poi_run"
 # The same scenario through ROS: nodelets in one manager, lock-step simulated
 # time; gives the full machine's single run above, number for number.
 mkdir -p "$out/ros"
-roslaunch -p 11311 poi_motion experiment.launch scenario:="$scenario" report:="$out/ros" record:=true \
-  > "$out/ros/launch.log" 2>&1
+# run_launch.py fails the script when a node crashed or the run stopped short
+# (roslaunch itself exits 0 then).
+"$POI_REPO/scripts/run_launch.py" --log "$out/ros/launch.log" --expect "$out/ros/table.txt" -- \
+  -p 11311 poi_motion experiment.launch scenario:="$scenario" report:="$out/ros" record:=true
 echo
 echo "ROS run (roslaunch poi_motion experiment.launch, nodelets, lock-step; log in $out/ros/launch.log):"
 cat "$out/ros/table.txt"

@@ -190,6 +190,21 @@ class BadParameter(unittest.TestCase):
         pubs, _, _ = rosgraph.Master("/bad_param_checker").getSystemState()
         return any(ns in nodes for _, nodes in pubs)
 
+    def test_the_recorder_refuses_a_bag_path_through_a_symlink(self):
+        # The bag at a path that is a symlink to someone's file: refused, and
+        # the file is left as it was.
+        with tempfile.TemporaryDirectory() as d:
+            victim = os.path.join(d, "victim.txt")
+            with open(victim, "w") as f:
+                f.write("not yours\n")
+            link = os.path.join(d, "run.bag")
+            os.symlink(victim, link)
+            rc, out, ns = self.run_node("bag_recorder", {"bag": link, "topics": "encoder"})
+            self.assertEqual(rc, 1, out)
+            self.assert_message(out, ns, "bag", ["symbolic link; refused"], "recorder, symlinked bag")
+            with open(victim) as f:
+                self.assertEqual(f.read(), "not yours\n")
+
     def test_out_of_range_key_in_the_scenario(self):
         with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as f:
             f.write("sensors: {sigma_vision_um: -1}\n")

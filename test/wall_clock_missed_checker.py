@@ -3,7 +3,8 @@
 
 README: in sim_time:=false the simulator ticks on an 8 kHz steady timer with
 the latest command it has; a missing one is counted and the previous force
-held.  The checker stops the controller process (SIGSTOP) for a while after
+held, for at most the drive's watchdog (~command_timeout_ticks, 8): after
+that 0 N.  The checker stops the controller process (SIGSTOP) for a while after
 die 1 and lets it go on (SIGCONT); the recorded bag has, per tick, the force
 the simulator applied and the command it came from (applied_force) beside
 every command the controller sent (command).  Asserted:
@@ -32,6 +33,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from pipeline_checker import import_messages, node_pid  # noqa: E402
+import live_wait  # noqa: E402
 
 # The controller is stopped for less than a die (50 ms), long enough for a few
 # hundred 125 us ticks to go by without a command.
@@ -53,15 +55,8 @@ class WallClockMissed(unittest.TestCase):
                         diags.append((st.level, st.message, {kv.key: kv.value for kv in st.values}))
         rospy.Subscriber("/diagnostics", DiagnosticArray, on_diag, queue_size=1000)
         timeout = rospy.get_param("~timeout_s", 100.0)
-        t0 = time.time()
 
-        def wait_for(what, cond):
-            while time.time() - t0 < timeout and not rospy.is_shutdown():
-                with lock:
-                    if cond():
-                        return
-                time.sleep(0.001)
-            self.fail("timed out waiting for " + what)
+        wait_for = live_wait.Waiter(self, lock, timeout).wait_for
 
         # The table simulator's diagnostics at the end of die 1: the run is on.
         wait_for("die 1's simulator diagnostics", lambda: diags)
@@ -90,13 +85,27 @@ class WallClockMissed(unittest.TestCase):
         self.assertEqual(int(last["ticks done"]), n)
         self.assertEqual(sorted(applied), list(range(n)), "applied_force: not one message per tick")
 
-        missed, held_run, runs, checked = 0, 0, [], 0
+        # The drive's watchdog: a command older than this many ticks is not applied.
+        timeout_ticks = int(rospy.get_param("/table_sim/command_timeout_ticks", 8))
+        missed, held_run, runs, checked, watchdog = 0, 0, [], 0, 0
+        watchdog_at = {}
         for k in range(n):
             a = applied[k]
             on_time = a.have_command and a.command_tick == k
             if not on_time:
                 missed += 1
             self.assertEqual(a.missed_commands, missed, "tick %d: the simulator's count" % k)
+            if a.have_command and k - a.command_tick > timeout_ticks:
+                # Too old: the watchdog applies 0 N, whatever the last command said.
+                self.assertEqual(a.force_n, 0.0, "tick %d: command %d is %d ticks old: the watchdog's 0 N" % (
+                    k, a.command_tick, k - a.command_tick))
+                watchdog += 1
+                watchdog_at[k] = watchdog
+                if held_run:
+                    runs.append((k - held_run, held_run))
+                held_run = 0
+                continue
+            watchdog_at[k] = watchdog
             if a.have_command:
                 self.assertLessEqual(a.command_tick, k, "tick %d: a command from the future" % k)
                 # A command the simulator got may be missing from the bag: at 8 kHz
@@ -126,6 +135,7 @@ class WallClockMissed(unittest.TestCase):
             done = int(values["ticks done"])
             count = int(values["missed commands"])
             self.assertEqual(count, applied[done - 1].missed_commands, "diagnostics after %d ticks" % done)
+            self.assertEqual(int(values["watchdog ticks"]), watchdog_at[done - 1], "diagnostics after %d ticks" % done)
             self.assertEqual(values["mode"], "wall clock")
             if count:
                 self.assertEqual(level, DiagnosticStatus.WARN)
@@ -138,6 +148,10 @@ class WallClockMissed(unittest.TestCase):
               "after die 1)" % (n, missed, last["missed commands"], len(commands), checked, longest, start,
                                 PAUSE_S * 1e3, round(PAUSE_S / 125e-6)))
         self.assertGreater(checked, 0)
+        # The pause (40 ms = 320 ticks) outlasts the watchdog: those ticks ran at 0 N.
+        print("watchdog (%d ticks): %d ticks at 0 N" % (timeout_ticks, watchdog))
+        self.assertGreater(watchdog, 0)
+        self.assertLessEqual(longest, timeout_ticks)
         self.assertGreater(missed, 0)
         self.assertGreater(longest, 1, "no stretch of ticks held on one command")
 

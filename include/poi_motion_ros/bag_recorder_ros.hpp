@@ -57,7 +57,9 @@ class BagRecorderRos {
  private:
   void on_message(const std::string& topic, const ros::MessageEvent<topic_tools::ShapeShifter const>& ev);
   void on_poll(const ros::WallTimerEvent&);
-  void close_bag();  //!< with mutex_ held
+  void close_bag();
+  std::uint64_t write_errors_ = 0;  //!< writes that failed (the recording stopped at the first)
+  bool failed_ = false;             //!< the recording stopped on an error  //!< with mutex_ held
 
   ros::NodeHandle nh_;
   ros::NodeHandle pnh_;

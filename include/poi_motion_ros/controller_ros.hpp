@@ -67,6 +67,7 @@
 #include <poi_motion/EncoderSample.h>
 #include <sensor_msgs/JointState.h>
 #include <poi_motion/PlaceDiesAction.h>
+#include <std_srvs/Trigger.h>
 
 #include "poi_motion/experiment/closed_loop.hpp"
 
@@ -105,6 +106,9 @@ class ControllerRos {
   void publish_outputs(const poi_motion::EncoderSample& e, double u_n);
   void record_period(Clock::time_point arrival);
   void publish_diagnostics(std::uint64_t k);
+  //! controller/supervisor when the supervisor's state or reason changed (at tick k).
+  void publish_supervisor(std::uint64_t k, bool force = false);
+  bool on_reset_fault(std_srvs::Trigger::Request& req, std_srvs::Trigger::Response& res);
   //! Advertises vision/ack once measurement_sub_ has a publisher (then stops).
   void on_ack_poll(const ros::WallTimerEvent&);
 
@@ -139,12 +143,19 @@ class ControllerRos {
   std::uint64_t last_fused_ = 0, last_slips_ = 0;  //!< and its counts
   bool last_vision_lost_ = false;
   ros::Publisher diagnostics_pub_;     //!< /diagnostics
+  ros::Publisher supervisor_pub_;      //!< controller/supervisor (latched)
+  ros::ServiceServer reset_srv_;       //!< controller/reset_fault
+  poi_motion::SupervisorState sup_state_ = poi_motion::SupervisorState::kOk;
+  poi_motion::SupervisorReason sup_reason_ = poi_motion::SupervisorReason::kNone;
 
   mutable std::mutex mutex_;           //!< guards everything below
   std::uint64_t received_ = 0;         //!< VisionMeasurement messages received
   std::uint64_t next_tick_ = 0;        //!< tick the next encoder sample should carry
   std::uint64_t encoder_gaps_ = 0;     //!< ticks run without their encoder sample
   std::uint64_t encoder_stale_ = 0;    //!< old or repeated encoder samples ignored
+  std::uint64_t measurements_rejected_ = 0;  //!< FOUND measurements with an implausible field
+  std::uint64_t encoder_jumps_ = 0;    //!< sequence jumps beyond the supervisor's window (not filled)
+  std::uint64_t encoder_rejected_ = 0; //!< samples with a non-finite or implausible position (run as missing)
   std::uint64_t bad_stamps_ = 0;       //!< measurements whose stamp gives no control period
   std::uint64_t joint_states_refused_ = 0;  //!< joint_states without the axis, or with a stamp before the first
   std::string joint_name_;             //!< ~joint_name

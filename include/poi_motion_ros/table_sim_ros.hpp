@@ -24,7 +24,8 @@
 //                                                            it came from (only when subscribed)
 //               /diagnostics         diagnostic_msgs/DiagnosticArray "poi_motion table_sim" at the end
 //                                    of every die and of the run: ticks, commands missed / stale /
-//                                    non-finite, measurements published / late (WARN when any is > 0)
+//                                    non-finite / refused, watchdog ticks, amplifier clamps, bad ROIs,
+//                                    measurements published / late (WARN when any is > 0)
 //               /tf                  world->table every ~tf_every_n_ticks (1), at the encoder's reading
 //   subscribes  command              poi_motion/ForceCommand the controller's answer to encoder k
 //               vision/ack           std_msgs/UInt64         the controller's count of measurements received
@@ -60,9 +61,15 @@
 // NodeHandles all use ros::getGlobalCallbackQueue() runs the loop in one
 // thread (about 20x real time here) instead of through nodelet's worker queues.
 //
+// The drive: the amplifier clamps the force to its own limit
+// (table.amplifier_limit_n; SimulatedMachine::apply_force) whatever the
+// controller sends, and a command's camera_roi_m off [-10, 10] m is not used.
+//
 // Wall-clock mode (~lockstep false): a steady timer at h_encoder advances one
 // tick per period with the latest command received (a command that has not
-// arrived for the tick is counted missed and the previous force is held);
+// arrived for the tick is counted missed and the previous force is held, for
+// at most ~command_timeout_ticks: then the watchdog applies 0 N; a command for
+// a tick not yet published is refused);
 // /clock (if /use_sim_time) is the wall time since tick 0; message stamps stay
 // the tick time k h.
 //
@@ -113,6 +120,8 @@ struct TableSimOptions {
   double max_real_time_factor = 0.0;   //!< ~max_real_time_factor: lock-step paced to at most this
                                        //!< multiple of real time (0 = as fast as it goes)
   double recorder_close_timeout_s = 60.0;  //!< ~recorder_close_timeout_s: longest wait for recorder/closed [s]
+  int command_timeout_ticks = 8;       //!< ~command_timeout_ticks: wall clock, the drive's watchdog: a
+                                       //!< command older than this many ticks is not applied (0 N instead)
   //! Throws poi_motion::ConfigError naming the parameter (`ns`: the private namespace, e.g. "/table_sim/").
   void validate(const std::string& ns = "~") const;
 };
@@ -129,6 +138,10 @@ struct TableSimStats {
   std::uint64_t stale_commands = 0;          //!< commands for another tick than the one in flight
   std::uint64_t missed_commands = 0;         //!< wall-clock mode: ticks without a fresh command
   std::uint64_t bad_commands = 0;            //!< non-finite forces (0 N applied instead)
+  std::uint64_t rejected_commands = 0;       //!< wall clock: for a tick not yet published (refused)
+  std::uint64_t bad_rois = 0;                //!< camera_roi_m not finite or off [-10, 10] m (previous kept)
+  std::uint64_t watchdog_ticks = 0;          //!< wall clock: ticks at 0 N, the last command too old
+  std::uint64_t amplifier_clamps = 0;        //!< forces the amplifier clamped to its limit
   double max_timer_lateness_s = 0.0;         //!< wall-clock mode: worst tick-timer lateness [s]
   double wall_time_s = 0.0;                  //!< from tick 0 to the last force [s]
 };
@@ -198,6 +211,7 @@ class TableSimRos {
   //! (`held`, published at its release); false when no frame could be taken.
   bool publish_frame(const poi_motion::Capture& cap, const ros::Time& stamp, poi_motion::VisionMeasurement::Ptr* held);
   void publish_tf(double encoder_m, const ros::Time& stamp);
+  void take_roi(double roi_m);  //!< the camera's next ROI centre, if plausible (else counted, previous kept)
   void publish_truth(const ros::Time& stamp, bool end_of_run = false);
   void log_table() const;
   ros::Time tick_stamp(std::int64_t k) const;  //!< k h as ros::Time (the machine's time_s())

@@ -185,6 +185,13 @@ void print_json(const std::vector<VariantResult>& all, const Scenario& base, std
       << ",\"frames_stale_die\":" << vr.single.diagnostics.frames_stale_die
       << ",\"frames_too_old\":" << vr.single.diagnostics.frames_too_old
       << ",\"slip_alarms\":" << vr.single.diagnostics.slip_alarms << "}";
+    o << ",\"supervisor\":{\"state\":\"" << to_string(vr.single.supervisor_state) << "\",\"reason\":\""
+      << to_string(vr.single.supervisor_reason) << "\",\"value\":" << json_num(vr.single.supervisor_value)
+      << ",\"limit\":" << json_num(vr.single.supervisor_limit)
+      << ",\"transitions\":" << vr.single.supervisor_transitions
+      << ",\"first_fault_tick\":" << vr.single.first_fault_tick
+      << ",\"learning_skipped\":" << vr.single.learning_skipped
+      << ",\"updates_refused\":" << vr.single.updates_refused << "}";
     // The first seed's basis-ILC parameters used in each iteration (eq. 22).
     o << ",\"ilc_theta_names\":[\"k_j_kg_m_per_s\",\"k_a_kg\",\"k_v_n_s_per_m\",\"k_c_n\",\"k_s_n_per_m\",\"k_so_n\"]"
       << ",\"ilc_theta\":[";

@@ -34,6 +34,7 @@ void PoiControllerParams::validate(const std::string& prefix) const {
   pid.validate(p + "pid");
   trajectory.validate(p + "trajectory");
   ilc.validate(p + "ilc");
+  supervisor.validate(p + "supervisor");
 }
 
 PoiController::PoiController(const PoiControllerParams& params)
@@ -41,6 +42,7 @@ PoiController::PoiController(const PoiControllerParams& params)
       kf_(p_.estimator),
       pid_(p_.pid, p_.h_s),
       ilc_(p_.ilc, discretize(p_.plant, p_.h_s), p_.pid),
+      sup_(p_.supervisor, p_.pid, p_.h_s),
       psi_(static_cast<std::size_t>(p_.ticks_per_iteration())),
       err_(static_cast<std::size_t>(p_.ticks_per_iteration())) {
   if (p_.ilc.error_source == IlcErrorSource::kSmoothed) {
@@ -152,7 +154,34 @@ std::vector<double> PoiController::smoothed_error() const {
 
 void PoiController::begin_die(double d_nom_m) {
   if (recorded_ > 0) {
-    if (p_.ilc.enabled) {
+    // Learn only from a clean iteration: no supervisor fault, a consistent
+    // estimator, and not too many frames gated.
+    const EstimatorDiagnostics& dg = kf_.diagnostics();
+    const double fused = static_cast<double>(dg.frames_fused - fused_at_die_start_);
+    const double gated = static_cast<double>(dg.frames_gated - gated_at_die_start_);
+    const bool guarded = p_.supervisor.enabled;  // supervisor.enabled false: the loop as it was without one
+    const bool clean = !guarded || (sup_.iteration_clean() &&
+                                    !(gated > p_.supervisor.learn_max_gated_fraction * (fused + gated)));
+    if (p_.ilc.enabled && !clean) ++learning_skipped_;
+    // The iteration just run judges the update that made its theta: a cost
+    // far above the best so far means that update made things worse, and it
+    // is taken back instead of learned from again.
+    double cost = 0.0;
+    for (int k = 0; k < recorded_; ++k) cost += err_[static_cast<std::size_t>(k)] * err_[static_cast<std::size_t>(k)];
+    cost /= static_cast<double>(recorded_);
+    // Only a cost that matters counts: its RMS above the following-error warning.
+    const double floor_m2 = p_.supervisor.following_error_warn_m * p_.supervisor.following_error_warn_m;
+    const bool worse = guarded && best_cost_m2_ >= 0.0 &&
+                       cost > p_.supervisor.learn_max_cost_growth * best_cost_m2_ && cost > floor_m2;
+    if (p_.ilc.enabled && clean && worse) {
+      ++updates_refused_;
+      ilc_.set_theta(best_theta_);
+    } else if (p_.ilc.enabled && clean) {
+      if (best_cost_m2_ < 0.0 || cost < best_cost_m2_) {
+        best_cost_m2_ = cost;
+        best_theta_ = ilc_.theta();
+      }
+      const BasisFunctionIlc::Theta before = ilc_.theta();
       const std::vector<BasisFunctionIlc::Psi> psi(psi_.begin(), psi_.begin() + recorded_);
       if (p_.ilc.error_source == IlcErrorSource::kSmoothed && !record_.u_n.empty()) {
         // Every tick's error from all of the iteration's frames, not only those
@@ -161,12 +190,25 @@ void PoiController::begin_die(double d_nom_m) {
       } else {
         ilc_.learn(psi, std::vector<double>(err_.begin(), err_.begin() + recorded_));
       }
+      // Bounds: finite, and no more feedforward on this iteration's reference
+      // than the supervisor lets the command have.
+      bool ok = !guarded || ilc_.theta().allFinite();
+      for (std::size_t k = 0; guarded && ok && k < psi.size(); ++k) {
+        ok = std::fabs(ilc_.feedforward(psi[k])) <= p_.supervisor.force_max_n;
+      }
+      if (!ok) {
+        ++updates_refused_;
+        ilc_.set_theta(before);
+      }
     }
     kf_.start_new_die();
   }
   d_nom_ = d_nom_m;
   plan_pending_ = true;
   recorded_ = 0;
+  sup_.clear_iteration_events();
+  fused_at_die_start_ = kf_.diagnostics().frames_fused;
+  gated_at_die_start_ = kf_.diagnostics().frames_gated;
   record_.u_n.clear();
   record_.z_encoder_m.clear();
   record_.vision.clear();
@@ -174,8 +216,22 @@ void PoiController::begin_die(double d_nom_m) {
   die_start_tick_ = ticks_;
 }
 
-double PoiController::tick(double z_encoder_m) {
-  if (job_active_) {
+double PoiController::tick(double z_encoder_m) { return tick(z_encoder_m, static_cast<std::uint64_t>(ticks_)); }
+
+bool PoiController::reset_fault() {
+  if (!sup_.reset()) return false;
+  // Plan the die again from where the table is now, the feedback from rest.
+  plan_pending_ = true;
+  iter_k_ = 0;
+  pid_.reset();
+  return true;
+}
+
+double PoiController::tick(double z_encoder_m, std::uint64_t sequence) {
+  // In a supervisor fault the job waits (the safe stop holds the table): no
+  // die begins until reset_fault().
+  const bool halted = sup_.state() == SupervisorState::kFault || sup_.state() == SupervisorState::kStopped;
+  if (job_active_ && !halted) {
     if (job_begin_pending_) {
       job_begin_pending_ = false;
       job_start_tick_ = ticks_;
@@ -189,6 +245,8 @@ double PoiController::tick(double z_encoder_m) {
     }
   }
   flush_inbox();
+  const EstimatorDiagnostics& dg = kf_.diagnostics();
+  const std::uint64_t fused_before = dg.frames_fused;
   kf_.tick(u_, z_encoder_m);
   const double b = kf_.poi_offset_m();
   z_hat_ = kf_.poi_position_m() + d_nom_;
@@ -211,6 +269,23 @@ double PoiController::tick(double z_encoder_m) {
       BasisFunctionIlc::basis(r_, sp.v_m_per_s * scale, sp.a_m_per_s2 * scale, sp.j_m_per_s3 * scale);
   ff_ = ilc_.feedforward(psi);
   u_ = std::clamp(fb + ff_, p_.pid.output_min_n, p_.pid.output_max_n);
+  // The supervisor has the last word: the command sent (and the one the
+  // filter predicts with at the next tick) is its.
+  SupervisorInput si;
+  si.tick = sequence;
+  si.first = !have_sequence_;
+  have_sequence_ = true;
+  si.encoder_m = z_encoder_m;
+  si.die_nominal_m = d_nom_;
+  si.offset_m = b;
+  si.offset_sigma_m = kf_.poi_sigma_m();
+  si.z_hat_m = z_hat_;
+  si.velocity_m_per_s = kf_.state()(1);
+  si.r_m = r_;
+  si.frame_fused = dg.frames_fused > fused_before;
+  si.nis = si.frame_fused ? kf_.last_vision_outcome().nis : -1.0;
+  si.u_n = u_;
+  u_ = sup_.step(si);
   if (recorded_ < static_cast<int>(psi_.size())) {
     psi_[static_cast<std::size_t>(recorded_)] = psi;
     err_[static_cast<std::size_t>(recorded_)] = e_;

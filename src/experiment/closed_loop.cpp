@@ -115,6 +115,20 @@ RunResult run_closed_loop(const Scenario& sc, const RunOptions& opt) {
     }
   }
   res.diagnostics = ctl.estimator().diagnostics();
+  const Supervisor& sup = ctl.supervisor();
+  res.supervisor_state = sup.state();
+  res.supervisor_reason = sup.reason();
+  res.supervisor_value = sup.reason_value();
+  res.supervisor_limit = sup.reason_limit();
+  res.supervisor_transitions = sup.transitions();
+  for (std::size_t i = 0; i < sup.events(); ++i) {
+    if (sup.event(i).to == SupervisorState::kFault) {
+      res.first_fault_tick = static_cast<std::int64_t>(sup.event(i).tick);
+      break;
+    }
+  }
+  res.learning_skipped = ctl.learning_skipped();
+  res.updates_refused = ctl.updates_refused();
   res.timing.plant_s = machine.plant_time_s();
   res.timing.render_s = machine.render_time_s();
   res.timing.total_s = seconds_since(t_run);

@@ -42,6 +42,7 @@ PoiControllerParams Scenario::controller_params() const {
   p.pid = pid;
   p.trajectory = trajectory;
   p.ilc = ilc;
+  p.supervisor = supervisor;
   return p;
 }
 
@@ -87,6 +88,7 @@ void Scenario::validate() const {
   pid.validate("controller");
   trajectory.validate("trajectory");
   ilc.validate("ilc");
+  supervisor.validate("supervisor");
   if (seed_table.present() || !seed_table.mae_m.empty() || !seed_table.st_s.empty()) {
     require(seed_table.sse_m.size() == offsets_m.size() && seed_table.mae_m.size() == offsets_m.size() &&
                 seed_table.st_s.size() == offsets_m.size(),
@@ -174,6 +176,7 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
     sc.table.poi_stiffness_n_per_m = tb.number("poi_stiffness_n_per_m", sc.table.poi_stiffness_n_per_m, 1.0, 1e-3, 1e12);
     sc.table.poi_damping_n_s_per_m = tb.number("poi_damping_n_s_per_m", sc.table.poi_damping_n_s_per_m, 1.0, 0.0, 1e9);
     sc.table.substeps = static_cast<int>(tb.integer("substeps", sc.table.substeps, 1.0, 1000.0));
+    sc.amplifier_limit_n = tb.number("amplifier_limit_n", sc.amplifier_limit_n, 1.0, 1e-3, 1e6);
     tb.finish();
 
     Section cam(top.get("camera"), "camera");
@@ -290,6 +293,42 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
       }
     }
     il.finish();
+
+    // The supervisor beside the controller (control/supervisor.hpp): limits
+    // in file units named by the key; defaults suit every scenario here.
+    Section sv(top.get("supervisor"), "supervisor");
+    SupervisorParams& su = sc.supervisor;
+    su.enabled = sv.boolean("enabled", su.enabled);
+    su.travel_min_m = sv.number("travel_min_mm", su.travel_min_m, 1e-3, -1e4, 1e4);
+    su.travel_max_m = sv.number("travel_max_mm", su.travel_max_m, 1e-3, -1e4, 1e4);
+    su.force_max_n = sv.number("force_max_n", su.force_max_n, 1.0, 1e-6, 1e6);
+    su.velocity_max_m_per_s = sv.number("velocity_max_mm_per_s", su.velocity_max_m_per_s, 1e-3, 1e-6, 1e5);
+    su.following_error_warn_m = sv.number("following_error_warn_um", su.following_error_warn_m, 1e-6, 1e-6, 1e6);
+    su.following_error_max_m = sv.number("following_error_max_um", su.following_error_max_m, 1e-6, 1e-6, 1e6);
+    su.encoder_following_error_max_m =
+        sv.number("encoder_following_error_max_um", su.encoder_following_error_max_m, 1e-6, 1e-6, 1e6);
+    su.max_encoder_gap_ticks = static_cast<int>(sv.integer("max_encoder_gap_ticks", su.max_encoder_gap_ticks, 1, 1e6));
+    su.nis_window = static_cast<int>(sv.integer("nis_window", su.nis_window, 1, 256));
+    su.nis_degraded = sv.number("nis_degraded", su.nis_degraded, 1.0, 1e-6, 1e9);
+    su.nis_fault = sv.number("nis_fault", su.nis_fault, 1.0, 1e-6, 1e9);
+    su.sigma_max_m = sv.number("sigma_max_um", su.sigma_max_m, 1e-6, 1e-6, 1e6);
+    su.camera_timeout_s = sv.number("camera_timeout_ms", su.camera_timeout_s, 1e-3, 1e-3, 1e9);
+    {
+      const std::string stop = sv.text("safe_stop", to_string(su.safe_stop));
+      if (stop == "hold") {
+        su.safe_stop = SafeStopMode::kHold;
+      } else if (stop == "ramp") {
+        su.safe_stop = SafeStopMode::kRamp;
+      } else {
+        throw ConfigError("supervisor.safe_stop = '" + stop + "': must be 'hold' or 'ramp'");
+      }
+    }
+    su.ramp_time_s = sv.number("ramp_time_ms", su.ramp_time_s, 1e-3, 1e-3, 1e4);
+    su.stop_velocity_m_per_s = sv.number("stop_velocity_mm_per_s", su.stop_velocity_m_per_s, 1e-3, 1e-9, 1e4);
+    su.learn_max_gated_fraction =
+        sv.number("learn_max_gated_fraction", su.learn_max_gated_fraction, 1.0, 0.0, 1.0);
+    su.learn_max_cost_growth = sv.number("learn_max_cost_growth", su.learn_max_cost_growth, 1.0, 1.0, 1e12);
+    sv.finish();
 
     if (top.has("seed_table1")) {
       Section st(top.get("seed_table1"), "seed_table1");

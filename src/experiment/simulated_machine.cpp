@@ -109,6 +109,11 @@ double SimulatedMachine::encoder() {
 
 void SimulatedMachine::apply_force(double u_n) {
   const auto t0 = Clock::now();
+  const double lim = sc_.amplifier_limit_n;
+  if (!std::isfinite(u_n) || std::fabs(u_n) > lim) {
+    ++amplifier_clamps_;
+    u_n = std::isfinite(u_n) ? std::clamp(u_n, -lim, lim) : 0.0;
+  }
   const double f = u_n + sc_.force_noise_n * rng_force_.normal();
   if (ode_) {
     ode_->step(f);

@@ -33,8 +33,18 @@ BagRecorderRos::BagRecorderRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh
   quiet_s_ = optional_param(pnh_, "quiet_s", quiet_s_, "a number of seconds", 0.0, 60.0);
   summary_topic_ = nh_.resolveName(optional_param<std::string>(pnh_, "close_after", "sim/trial_summary", "a topic name"));
 
-  const std::filesystem::path folder = std::filesystem::path(path_).parent_path();
-  if (!folder.empty()) std::filesystem::create_directories(folder);
+  // Never through a symlink (a bag path in a shared folder could point at
+  // someone's file): the bag itself and its folder must be what they say.
+  namespace fs = std::filesystem;
+  const fs::path folder = fs::path(path_).parent_path();
+  if (!folder.empty() && !fs::exists(folder)) {
+    fs::create_directories(folder);
+    fs::permissions(folder, fs::perms::owner_all, fs::perm_options::replace);  // a new run folder: ours alone
+  }
+  if (fs::is_symlink(fs::symlink_status(path_)) || (!folder.empty() && fs::is_symlink(fs::symlink_status(folder)))) {
+    throw poi_motion::ConfigError(pnh_.resolveName("bag") + " = " + path_ +
+                                  ": is (or is in) a symbolic link; refused (give a plain path)");
+  }
   bag_.open(path_, rosbag::bagmode::Write);  // throws rosbag::BagException naming the file
   open_ = true;
   last_message_ = ros::WallTime::now();
@@ -70,7 +80,18 @@ void BagRecorderRos::on_message(const std::string& topic,
   std::lock_guard<std::mutex> lock(mutex_);
   if (!open_) return;
   const ros::Time t = std::max(ev.getReceiptTime(), ros::TIME_MIN);
-  bag_.write(topic, t, *ev.getConstMessage(), ev.getConnectionHeaderPtr());
+  try {
+    bag_.write(topic, t, *ev.getConstMessage(), ev.getConnectionHeaderPtr());
+  } catch (const std::exception& e) {
+    // A full disk or a write error stops the recording, never the loop or
+    // the manager: what was written stays (rosbag reindex recovers it).
+    ROS_ERROR("recorder: writing %s to %s failed (%s): the recording stops here after %llu messages; "
+              "the run goes on", topic.c_str(), path_.c_str(), e.what(), static_cast<unsigned long long>(total_));
+    ++write_errors_;
+    failed_ = true;
+    close_bag();
+    return;
+  }
   ++counts_[topic];
   ++total_;
   last_message_ = ros::WallTime::now();
@@ -105,7 +126,16 @@ void BagRecorderRos::on_poll(const ros::WallTimerEvent&) {
 void BagRecorderRos::close_bag() {
   if (!open_) return;
   open_ = false;
-  bag_.close();
+  try {
+    bag_.close();
+  } catch (const std::exception& e) {
+    // Never out of a callback or the destructor: said, counted, and the
+    // run is told the recording is over all the same.
+    ++write_errors_;
+    failed_ = true;
+    ROS_ERROR("recorder: closing %s failed (%s); what was written may need `rosbag reindex`", path_.c_str(),
+              e.what());
+  }
   std::ostringstream o;
   for (const auto& [topic, n] : counts_) o << " " << topic << "=" << n;
   ROS_INFO("recorder: %s closed, %llu messages:%s", path_.c_str(), static_cast<unsigned long long>(total_),

@@ -11,6 +11,7 @@
 #include <poi_motion/ControllerTask.h>
 #include <poi_motion/ForceCommand.h>
 #include <poi_motion/StateEstimate.h>
+#include <poi_motion/SupervisorStatus.h>
 #include <std_msgs/UInt64.h>
 
 #include "poi_motion/statistics.hpp"
@@ -57,6 +58,9 @@ ControllerRos::ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_
   if (job == "scenario") advertise_command();
   state_pub_ = nh_.advertise<poi_motion::StateEstimate>("state_estimate", 10000);
   task_pub_ = nh_.advertise<poi_motion::ControllerTask>("controller/task", 1000, /*latch=*/true);
+  supervisor_pub_ = nh_.advertise<poi_motion::SupervisorStatus>("controller/supervisor", 100, /*latch=*/true);
+  reset_srv_ = nh_.advertiseService("controller/reset_fault", &ControllerRos::on_reset_fault, this);
+  publish_supervisor(0, /*force=*/true);  // latched: a late subscriber sees the state
   if (diagnostics_ticks_ > 0) diagnostics_pub_ = nh_.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
   // Lock-step: every message is waited for, so Nagle's algorithm would only add delay.
   const ros::TransportHints hints = ros::TransportHints().tcpNoDelay();
@@ -232,7 +236,17 @@ void ControllerRos::on_joint_state(const sensor_msgs::JointStateConstPtr& msg) {
 
 std::uint64_t ControllerRos::handle_measurement(const poi_motion::VisionMeasurement& m) {
   ++received_;
-  if (m.status != poi_motion::VisionMeasurement::STATUS_FOUND || !std::isfinite(m.x_m)) return received_;
+  if (m.status != poi_motion::VisionMeasurement::STATUS_FOUND) return received_;
+  // Every field plausible: a camera's field of view is millimetres (|x_m| <= 1 m
+  // is generous), sigma and confidence as the message defines them.
+  if (!(std::fabs(m.x_m) <= 1.0) || !(m.sigma_m >= 0.0 && m.sigma_m <= 1.0) ||
+      !(m.confidence >= 0.0 && m.confidence <= 1.0)) {
+    ++measurements_rejected_;
+    ROS_WARN_THROTTLE(1.0, "controller: vision measurement refused: x_m = %g (accepted: [-1, 1] m), sigma_m = %g "
+                      "([0, 1] m), confidence = %g ([0, 1]) (%llu refused so far)", m.x_m, m.sigma_m, m.confidence,
+                      static_cast<unsigned long long>(measurements_rejected_));
+    return received_;
+  }
   // The control period the capture falls in, from the stamps: the encoder's
   // clock (its first sample's tick and stamp) and h.
   const double since_s = have_clock_ ? (m.header.stamp - clock_stamp_).toSec() : m.header.stamp.toSec();
@@ -262,21 +276,53 @@ void ControllerRos::handle_encoder(const poi_motion::EncoderSample& e, Clock::ti
     clock_tick_ = e.tick;
     clock_stamp_ = e.header.stamp;
   }
+  // The position: finite and plausible (|x| <= 1 km is any machine's travel),
+  // else the sample counts as missing (the estimator predicts; the
+  // supervisor faults when too many go missing in a row).
+  double position_m = e.position_m;
+  if (!(std::fabs(position_m) <= 1e3)) {
+    ++encoder_rejected_;
+    ROS_WARN_THROTTLE(1.0, "controller: encoder tick %llu: position_m = %g is not finite or outside [-1000, 1000] m: "
+                      "run as a missing sample (%llu so far)", static_cast<unsigned long long>(e.tick), position_m,
+                      static_cast<unsigned long long>(encoder_rejected_));
+    position_m = kNaN;
+  }
   if (e.tick > next_tick_) {
-    ROS_WARN_THROTTLE(1.0, "controller: encoder ticks %llu..%llu missing: run encoder-less",
-                      static_cast<unsigned long long>(next_tick_), static_cast<unsigned long long>(e.tick - 1));
-    while (next_tick_ < e.tick) {
-      step(next_tick_, kNaN);
-      ++encoder_gaps_;
+    // A short gap (lost samples, at most the supervisor's window) is run
+    // encoder-less so the filter's clock stays on the machine's; a longer one
+    // is a sequence jump: never looped over, the supervisor faults on it.
+    const std::uint64_t gap = e.tick - next_tick_;
+    const std::uint64_t window = static_cast<std::uint64_t>(ctl_.params().supervisor.max_encoder_gap_ticks);
+    if (gap <= window) {
+      ROS_WARN_THROTTLE(1.0, "controller: encoder ticks %llu..%llu missing: run encoder-less",
+                        static_cast<unsigned long long>(next_tick_), static_cast<unsigned long long>(e.tick - 1));
+      while (next_tick_ < e.tick) {
+        step(next_tick_, kNaN);
+        ++encoder_gaps_;
+      }
+    } else {
+      // Refused, counted, and a supervisor fault; the controller's clock stays
+      // where it was, so the genuine samples go on being answered (with the
+      // safe stop's force) and a forged sample cannot capture the clock.
+      ++encoder_jumps_;
+      ROS_ERROR_THROTTLE(1.0, "controller: encoder tick %llu after tick %llu: a jump of %llu ticks (window %llu); "
+                         "refused (%llu jumps so far)", static_cast<unsigned long long>(e.tick),
+                         static_cast<unsigned long long>(next_tick_ - 1), static_cast<unsigned long long>(gap),
+                         static_cast<unsigned long long>(window), static_cast<unsigned long long>(encoder_jumps_));
+      ctl_.report_fault(poi_motion::SupervisorReason::kEncoderJump, static_cast<double>(gap),
+                        static_cast<double>(window));
+      publish_supervisor(next_tick_ > 0 ? next_tick_ - 1 : 0);
+      return;
     }
   }
-  const double u = step(e.tick, e.position_m);
+  const double u = step(e.tick, position_m);
   publish_outputs(e, u);
   if (diagnostics_ticks_ > 0 && e.tick + 1 - window_start_tick_ >= diagnostics_ticks_) publish_diagnostics(e.tick);
 }
 
 double ControllerRos::step(std::uint64_t k, double z_encoder_m) {
-  const double u = ctl_.tick(z_encoder_m);
+  const double u = ctl_.tick(z_encoder_m, k);
+  publish_supervisor(k);
   if (ctl_.current_die() != published_die_) {
     // A die of the job began at this tick: say so (what the controller does,
     // for an evaluator, an operator or a camera that follows the job).
@@ -340,6 +386,45 @@ void ControllerRos::record_period(Clock::time_point arrival) {
   have_last_arrival_ = true;
 }
 
+void ControllerRos::publish_supervisor(std::uint64_t k, bool force) {
+  const poi_motion::Supervisor& s = ctl_.supervisor();
+  if (!force && s.state() == sup_state_ && s.reason() == sup_reason_) return;
+  const bool fault_began = s.state() == poi_motion::SupervisorState::kFault && sup_state_ != s.state();
+  sup_state_ = s.state();
+  sup_reason_ = s.reason();
+  auto m = boost::make_shared<poi_motion::SupervisorStatus>();
+  m->header.stamp.fromSec(static_cast<double>(k) * h_encoder_s_);
+  m->header.frame_id = "table";
+  m->state = static_cast<std::uint8_t>(s.state());
+  m->reason = poi_motion::to_string(s.reason());
+  m->value = s.reason_value();
+  m->limit = s.reason_limit();
+  m->safe_stop = poi_motion::to_string(s.params().safe_stop);
+  m->transitions = s.transitions();
+  m->learning_skipped = ctl_.learning_skipped();
+  supervisor_pub_.publish(m);
+  if (fault_began) {
+    ROS_ERROR("controller: supervisor fault at tick %llu: %s (%g, limit %g); safe stop; the job waits for "
+              "controller/reset_fault", static_cast<unsigned long long>(k), m->reason.c_str(), m->value, m->limit);
+  }
+}
+
+bool ControllerRos::on_reset_fault(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  const poi_motion::SupervisorState before = ctl_.supervisor().state();
+  res.success = ctl_.reset_fault();
+  if (res.success) {
+    res.message = before == poi_motion::SupervisorState::kFault || before == poi_motion::SupervisorState::kStopped
+                      ? "reset: the die is planned again from where the table is"
+                      : "no fault to reset";
+    publish_supervisor(next_tick_ > 0 ? next_tick_ - 1 : 0, true);
+  } else {
+    res.message = std::string("the fault condition persists: ") + poi_motion::to_string(ctl_.supervisor().reason());
+  }
+  ROS_INFO("controller: controller/reset_fault: %s", res.message.c_str());
+  return true;
+}
+
 void ControllerRos::publish_diagnostics(std::uint64_t k) {
   const poi_motion::EstimatorDiagnostics& d = ctl_.estimator().diagnostics();
   const double window_s = static_cast<double>(k + 1 - window_start_tick_) * h_encoder_s_;
@@ -373,6 +458,21 @@ void ControllerRos::publish_diagnostics(std::uint64_t k) {
   st.values.push_back(diag_kv("encoder stale", std::to_string(encoder_stale_)));
   st.values.push_back(diag_kv("measurements with a bad stamp", bad_stamps_));
   st.values.push_back(diag_kv("joint states refused", joint_states_refused_));
+  st.values.push_back(diag_kv("encoder jumps", encoder_jumps_));
+  st.values.push_back(diag_kv("measurements refused", measurements_rejected_));
+  st.values.push_back(diag_kv("encoder samples rejected", encoder_rejected_));
+  const poi_motion::Supervisor& sup = ctl_.supervisor();
+  st.values.push_back(diag_kv("supervisor state", poi_motion::to_string(sup.state())));
+  st.values.push_back(diag_kv("supervisor reason", poi_motion::to_string(sup.reason())));
+  st.values.push_back(diag_kv("supervisor transitions", sup.transitions()));
+  st.values.push_back(diag_kv("learning skipped", ctl_.learning_skipped()));
+  st.values.push_back(diag_kv("ILC updates refused", ctl_.updates_refused()));
+  if (sup.state() == poi_motion::SupervisorState::kFault || sup.state() == poi_motion::SupervisorState::kStopped) {
+    st.level = diagnostic_msgs::DiagnosticStatus::ERROR;
+    st.message = std::string("supervisor ") + poi_motion::to_string(sup.state()) + ": " +
+                 poi_motion::to_string(sup.reason()) + " (" + diag_number(sup.reason_value()) + ", limit " +
+                 diag_number(sup.reason_limit()) + ")";
+  }
   if (wall_clock_) {
     periods_scratch_s_.assign(periods_s_.begin(), periods_s_.begin() + static_cast<std::ptrdiff_t>(period_count_));
     for (double& p : periods_scratch_s_) p = std::abs(p - h_encoder_s_);

@@ -115,6 +115,17 @@ bool EvaluatorRos::true_position(std::int64_t k, std::uint32_t die, double* x) c
 void EvaluatorRos::on_grace(const ros::WallTimerEvent&) {
   std::lock_guard<std::mutex> lock(mutex_);
   score_ready(/*force=*/true);
+  if (done_) return;
+  // The run ended before the job's last die (the controller stopped placing
+  // dies: a supervisor fault, or a cancelled job): the report has the dies
+  // that were placed, and the run is over for everyone waiting on it.
+  done_ = true;
+  ROS_WARN("evaluator: the run ended after %zu scored dies, before the job's last (see controller/supervisor)",
+           scored_.size());
+  write_report();
+  std_msgs::UInt64 n;
+  n.data = scored_.size();
+  done_pub_.publish(n);
 }
 
 void EvaluatorRos::score_ready(bool force) {

@@ -77,6 +77,8 @@ void TableSimOptions::validate(const std::string& ns) const {
   poi_motion::require_in_range(ns + "start_timeout_s", start_timeout_s, 0.0, 1e6);
   poi_motion::require_in_range(ns + "recorder_close_timeout_s", recorder_close_timeout_s, 0.0, 1e6);
   poi_motion::require_in_range(ns + "max_real_time_factor", max_real_time_factor, 0.0, 1e6);
+  poi_motion::require(command_timeout_ticks >= 1 && command_timeout_ticks <= 1000000, ns + "command_timeout_ticks",
+                      command_timeout_ticks, "must be an integer in [1, 1000000]");
   poi_motion::require(tf_every_n_ticks >= 1 && tf_every_n_ticks <= 1000000, ns + "tf_every_n_ticks",
                       tf_every_n_ticks, "must be an integer in [1, 1000000]");
   poi_motion::require(clock_every_n_ticks >= 1 && clock_every_n_ticks <= 1000000, ns + "clock_every_n_ticks",
@@ -97,6 +99,7 @@ TableSimOptions TableSimRos::read_options(const ros::NodeHandle& pnh) {
   o.wait_for_recorder = optional_param(pnh, "wait_for_recorder", o.wait_for_recorder, "a bool");
   o.recorder_close_timeout_s =
       optional_param(pnh, "recorder_close_timeout_s", o.recorder_close_timeout_s, "a number of seconds");
+  o.command_timeout_ticks = optional_param(pnh, "command_timeout_ticks", o.command_timeout_ticks, "an integer");
   o.validate(pnh.getNamespace() + "/");
   return o;
 }
@@ -490,6 +493,18 @@ void TableSimRos::handle_ack_timeout() {
 
 void TableSimRos::handle_command(const poi_motion::ForceCommand& cmd) {
   if (!opt_.lockstep) {
+    // Only an answer to a tick already published (a forged future tick would
+    // hold its force past the watchdog).
+    if (k_ < 0 || cmd.tick > static_cast<std::uint64_t>(k_)) {
+      ++stats_.rejected_commands;
+      if (due(&last_stale_warning_)) {
+        ROS_WARN("table_sim: refused a command for tick %llu (latest tick published: %lld; %llu refused so far)",
+                 static_cast<unsigned long long>(cmd.tick), static_cast<long long>(k_),
+                 static_cast<unsigned long long>(stats_.rejected_commands));
+      }
+      return;
+    }
+    if (have_command_ && cmd.tick < last_command_.tick) return;  // an older one, overtaken
     last_command_ = cmd;
     have_command_ = true;
     return;
@@ -504,7 +519,7 @@ void TableSimRos::handle_command(const poi_motion::ForceCommand& cmd) {
     try_advance();
     return;
   }
-  camera_roi_m_ = cmd.camera_roi_m;
+  take_roi(cmd.camera_roi_m);
   if (end_tick(cmd.force_n, true, cmd.tick)) {
     finish();
     return;
@@ -516,11 +531,20 @@ void TableSimRos::handle_command(const poi_motion::ForceCommand& cmd) {
 void TableSimRos::wall_tick(double lateness_s) {
   if (lifecycle_->phase() != poi_motion::RunLifecycle::Phase::kRunning) return;
   stats_.max_timer_lateness_s = std::max(stats_.max_timer_lateness_s, lateness_s);
-  // The command of the tick in flight, or the latest one held.
+  // The command of the tick in flight, or the latest one held for at most
+  // ~command_timeout_ticks (the drive's watchdog: then 0 N).
   double force_n = 0.0;
-  if (have_command_) {
+  const bool fresh = have_command_ && static_cast<std::int64_t>(last_command_.tick) + opt_.command_timeout_ticks >= k_;
+  if (fresh) {
     force_n = last_command_.force_n;
-    camera_roi_m_ = last_command_.camera_roi_m;
+    take_roi(last_command_.camera_roi_m);
+  } else if (have_command_) {
+    ++stats_.watchdog_ticks;
+    if (due(&last_bad_force_warning_)) {
+      ROS_ERROR("table_sim: tick %lld: no command for %lld ticks (watchdog %d): 0 N (%llu ticks so far)",
+                static_cast<long long>(k_), static_cast<long long>(k_ - static_cast<std::int64_t>(last_command_.tick)),
+                opt_.command_timeout_ticks, static_cast<unsigned long long>(stats_.watchdog_ticks));
+    }
   }
   if (!have_command_ || static_cast<std::int64_t>(last_command_.tick) != k_) ++stats_.missed_commands;
   if (end_tick(force_n, have_command_, have_command_ ? last_command_.tick : 0)) {
@@ -543,7 +567,8 @@ bool TableSimRos::end_tick(double force_n, bool have_command, std::uint64_t comm
     }
     force_n = 0.0;
   }
-  m.apply_force(force_n);
+  m.apply_force(force_n);  // the amplifier clamps to its own limit
+  stats_.amplifier_clamps = m.amplifier_clamps();
   ++stats_.ticks_done;
   if (applied_pub_.getNumSubscribers() > 0) {
     auto a = boost::make_shared<poi_motion::AppliedForce>();
@@ -576,6 +601,10 @@ void TableSimRos::publish_diagnostics() {
   st.values.push_back(diag_kv("measurements published", counts.measurements_published));
   st.values.push_back(diag_kv("late measurements", counts.late_measurements));
   st.values.push_back(diag_kv("frames without vision", counts.frames_without_vision));
+  st.values.push_back(diag_kv("refused commands", counts.rejected_commands));
+  st.values.push_back(diag_kv("watchdog ticks", counts.watchdog_ticks));
+  st.values.push_back(diag_kv("amplifier clamps", counts.amplifier_clamps));
+  st.values.push_back(diag_kv("refused ROI requests", counts.bad_rois));
   st.values.push_back(diag_kv("mode", opt_.lockstep ? "lock-step" : "wall clock"));
   std::ostringstream msg;
   const auto add = [&msg](std::uint64_t n, const char* what) {
@@ -584,6 +613,10 @@ void TableSimRos::publish_diagnostics() {
   add(counts.missed_commands, "commands missed (the previous force held)");
   add(counts.bad_commands, "non-finite commands (0 N applied)");
   add(counts.late_measurements, "measurements late (written off)");
+  add(counts.rejected_commands, "commands refused (for a tick not yet published)");
+  add(counts.watchdog_ticks, "ticks at 0 N by the watchdog (no fresh command)");
+  add(counts.amplifier_clamps, "forces clamped by the amplifier");
+  add(counts.bad_rois, "camera ROI requests refused");
   st.level = msg.tellp() > 0 ? diagnostic_msgs::DiagnosticStatus::WARN : diagnostic_msgs::DiagnosticStatus::OK;
   st.message = msg.tellp() > 0 ? msg.str() : "every command on time";
   diagnostic_msgs::DiagnosticArray arr;
@@ -652,6 +685,19 @@ bool TableSimRos::publish_frame(const poi_motion::Capture& cap, const ros::Time&
   d->confidence = 1.0;
   *held = d;  // published at its release tick
   return true;
+}
+
+void TableSimRos::take_roi(double roi_m) {
+  if (std::fabs(roi_m) <= 10.0) {
+    camera_roi_m_ = roi_m;
+    return;
+  }
+  ++stats_.bad_rois;
+  if (due(&last_bad_force_warning_)) {
+    ROS_WARN("table_sim: tick %lld: camera_roi_m = %g is not finite or outside [-10, 10] m: the camera stays at %g m "
+             "(%llu refused so far)", static_cast<long long>(k_), roi_m, camera_roi_m_,
+             static_cast<unsigned long long>(stats_.bad_rois));
+  }
 }
 
 void TableSimRos::publish_tf(double encoder_m, const ros::Time& stamp) {

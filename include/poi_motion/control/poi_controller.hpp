@@ -17,6 +17,7 @@
 
 #include "poi_motion/control/basis_ilc.hpp"
 #include "poi_motion/control/pid.hpp"
+#include "poi_motion/control/supervisor.hpp"
 #include "poi_motion/control/trajectory.hpp"
 #include "poi_motion/estimation/multirate_kf.hpp"
 #include "poi_motion/estimation/rts_smoother.hpp"
@@ -34,6 +35,7 @@ struct PoiControllerParams {
   PidGains pid;                 //!< feedback on e = z_hat - r, with the output limits of u
   JerkLimits trajectory;        //!< limits of the planned move
   BasisIlcParams ilc;           //!< the feedforward learned between dies
+  SupervisorParams supervisor;  //!< limits, watchdogs and the safe stop (control/supervisor.hpp)
 
   //! Ticks in one iteration (iteration_s / h_s, rounded).
   int ticks_per_iteration() const;
@@ -81,6 +83,23 @@ class PoiController {
   //! frames that arrived, estimator, reference, PID, feedforward.  Returns
   //! the force command [N] to hold over the next period.
   double tick(double z_encoder_m);
+  //! The same with the encoder sample's sequence number (the supervisor
+  //! faults on a jump; tick(z) numbers the samples itself).
+  double tick(double z_encoder_m, std::uint64_t sequence);
+
+  //! Not real-time safe (an operator's action).  Leaves a supervisor fault
+  //! for ok when its cause is gone: the die being placed is planned again
+  //! from where the table is.  False (and nothing changes) otherwise.
+  bool reset_fault();
+  const Supervisor& supervisor() const { return sup_; }
+  //! Real-time safe.  A fault the caller found (Supervisor::external_fault).
+  void report_fault(SupervisorReason r, double value, double limit) { sup_.external_fault(r, value, limit); }
+  //! Iterations not learned from: a supervisor fault, an inconsistent
+  //! estimator or too many gated frames in them.
+  std::uint64_t learning_skipped() const { return learning_skipped_; }
+  //! Basis-ILC updates refused after they were computed (cost growth, force
+  //! bound, not finite): theta was put back.
+  std::uint64_t updates_refused() const { return updates_refused_; }
 
   //! Where the camera should centre its ROI for a frame at the next tick: the
   //! estimated position of the die the controller will be placing then [m]
@@ -113,7 +132,13 @@ class PoiController {
   MultiRateKalmanFilter kf_;
   Pid pid_;
   BasisFunctionIlc ilc_;
+  Supervisor sup_;
   JerkLimitedTrajectory traj_;
+  std::uint64_t learning_skipped_ = 0, updates_refused_ = 0;
+  double best_cost_m2_ = -1.0;                  //!< lowest mean squared error of a learned-from iteration
+  BasisFunctionIlc::Theta best_theta_ = BasisFunctionIlc::Theta::Zero();  //!< the theta that ran it
+  std::uint64_t fused_at_die_start_ = 0, gated_at_die_start_ = 0;
+  bool have_sequence_ = false;
   double d_nom_ = 0.0, x_start_ = 0.0, L0_ = 0.0;
   bool plan_pending_ = true;
   int iter_k_ = 0;

@@ -43,6 +43,14 @@ struct RunResult {
   std::vector<BasisFunctionIlc::Theta> theta;  //!< feedforward parameters used in each iteration
   std::array<std::uint64_t, 5> vision_status{};  //!< full machine: localiser results by DieStatus
   RunTiming timing;
+  //! The supervisor at the end of the run, and what it saw.
+  SupervisorState supervisor_state = SupervisorState::kOk;
+  SupervisorReason supervisor_reason = SupervisorReason::kNone;
+  double supervisor_value = 0.0, supervisor_limit = 0.0;
+  std::uint64_t supervisor_transitions = 0;
+  std::int64_t first_fault_tick = -1;     //!< tick of the first fault (-1: none)
+  std::uint64_t learning_skipped = 0;     //!< iterations not learned from
+  std::uint64_t updates_refused = 0;      //!< basis-ILC updates taken back (cost growth, bounds)
 };
 
 struct RunOptions {

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "poi_motion/control/basis_ilc.hpp"
+#include "poi_motion/control/supervisor.hpp"
 #include "poi_motion/control/poi_controller.hpp"
 #include "poi_motion/control/pid.hpp"
 #include "poi_motion/control/trajectory.hpp"
@@ -77,11 +78,13 @@ struct Scenario {
 
   MassDamperParams plant;                //!< the true plant (and the filter's model)
   double force_noise_n = 0.02;           //!< process force noise on the true plant [N]
+  double amplifier_limit_n = 300.0;      //!< the simulated amplifier's own force limit [N] (table.amplifier_limit_n)
 
   EstimatorParams estimator;             //!< sensor fields are filled from the above
   PidGains pid;
   JerkLimits trajectory;
   BasisIlcParams ilc;
+  SupervisorParams supervisor;  //!< the `supervisor:` section (limits, watchdogs, safe stop)
   SeedTable seed_table;
 
   //! Selects the machine; the filter's R_v follows (sigma_vision on the

@@ -57,8 +57,12 @@ class SimulatedMachine {
 
   //! Encoder sample of this tick [m] (noise, quantisation).
   double encoder();
-  //! Holds the force over the period and advances the plant (plus the force noise).
+  //! Holds the force over the period and advances the plant (plus the force
+  //! noise).  The amplifier, not the controller, enforces its own limit: the
+  //! force is clamped to +-table.amplifier_limit_n, and a non-finite one is 0 N.
   void apply_force(double u_n);
+  //! Periods whose force the amplifier clamped (or zeroed: not finite).
+  std::uint64_t amplifier_clamps() const { return amplifier_clamps_; }
 
   //! Truth.
   double die_position_m(int die, double t_s) const;  //!< world x of die (0-based) at t
@@ -87,6 +91,7 @@ class SimulatedMachine {
   std::int64_t k_ = -1;
   int die_ = 0;
   double plant_s_ = 0.0, render_s_ = 0.0;
+  std::uint64_t amplifier_clamps_ = 0;
 };
 
 }  // namespace poi_motion

@@ -1,0 +1,165 @@
+// The supervisor in the closed loop (run_closed_loop, the code poi_run and the
+// ROS controller run): silent on the scenarios we promise numbers for, and a
+// fault instead of a runaway when the estimator is fed garbage.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+#include <string>
+
+#include "poi_motion/experiment/closed_loop.hpp"
+#include "poi_motion/experiment/scenario.hpp"
+#include "poi_motion/experiment/simulated_machine.hpp"
+#include "poi_motion/validation.hpp"
+
+using namespace poi_motion;
+
+namespace {
+
+const std::string kConfig = std::string(POI_MOTION_SOURCE_DIR) + "/config/";
+
+//! 40 dies, the seed's pitch, offsets in [-10, 10] um.
+std::string forty_dies() {
+  std::ostringstream o;
+  o << "dies: {offsets_um: [";
+  for (int i = 0; i < 40; ++i) o << (i ? ", " : "") << ((i * 7) % 21) - 10;
+  o << "]}\n";
+  return o.str();
+}
+
+std::string parse_scenario_error(const std::string& yaml) {
+  try {
+    parse_scenario("dies: {offsets_um: [0]}\n" + yaml);
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+RunResult run(const Scenario& sc, std::uint64_t seed, bool series = false) {
+  RunOptions o;
+  o.seed = seed;
+  o.record_series = series;
+  return run_closed_loop(sc, o);
+}
+
+}  // namespace
+
+TEST(SupervisedLoop, NoFaultAndNothingSkippedOnThePromisedScenarios) {
+  // The four scenario files, 10 seeds each: the supervisor never faults and
+  // every iteration is learned from (the golden numbers depend on it).
+  for (const char* f : {"scenario1_hv1.yaml", "scenario1_hv8.yaml", "scenario2_hv1.yaml", "scenario2_hv8.yaml"}) {
+    const Scenario sc = load_scenario(kConfig + f);
+    for (std::uint64_t seed = 1; seed <= 10; ++seed) {
+      const RunResult r = run(sc, seed);
+      EXPECT_EQ(r.first_fault_tick, -1) << f << " seed " << seed << ": " << to_string(r.supervisor_reason);
+      EXPECT_NE(r.supervisor_state, SupervisorState::kFault) << f << " seed " << seed;
+      EXPECT_EQ(r.learning_skipped, 0u) << f << " seed " << seed;
+      EXPECT_EQ(r.updates_refused, 0u) << f << " seed " << seed;
+    }
+  }
+}
+
+TEST(SupervisedLoop, GatingOffWithOutliersEndsInAFaultNotARunaway) {
+  // Issue 12's case: gating off and 5 % of the frames from the neighbouring
+  // die.  Fused outliers drive the estimator's NIS window mean far past its
+  // fault level: the supervisor latches, holds the table on the encoder and
+  // the job waits; nothing is learned from the corrupted iteration.
+  const Scenario sc = parse_scenario(forty_dies() +
+                                     "sensors: {outlier_probability: 0.05}\n"
+                                     "estimator: {gating: false}\n");
+  for (std::uint64_t seed = 1; seed <= 5; ++seed) {
+    const RunResult r = run(sc, seed, /*series=*/true);
+    ASSERT_GE(r.first_fault_tick, 0) << "seed " << seed;
+    EXPECT_EQ(r.supervisor_reason, SupervisorReason::kEstimatorDiverged) << to_string(r.supervisor_reason);
+    EXPECT_EQ(r.supervisor_state, SupervisorState::kStopped) << "the hold completes";
+    // The table stays near die 1's move (it would travel 8.6 mm for 40 dies;
+    // without the supervisor the learning ran away to 10 cm).
+    double worst = 0.0;
+    for (const TickRecord& t : r.series) {
+      const double table_m = t.z_encoder_die_m + (t.die - 1) * sc.pitch_m;
+      worst = std::max(worst, std::fabs(table_m));
+    }
+    EXPECT_LT(worst, 0.5e-3) << "seed " << seed;
+    // No update after the fault (no die begins), and the ones before it are
+    // sane: without the supervisor the basis ILC learned k_v = 2e6 N s/m and
+    // k_s = 2e7 N/m from such iterations.
+    ASSERT_FALSE(r.theta.empty());
+    for (const BasisFunctionIlc::Theta& th : r.theta) {
+      EXPECT_LT(std::fabs(th(2)), 1e3) << "seed " << seed << ": k_v";
+      EXPECT_LT(std::fabs(th(4)), 1e4) << "seed " << seed << ": k_s";
+    }
+    // r.theta has the feedforward of every iteration of the machine's clock.
+    const std::size_t fault_iteration = static_cast<std::size_t>(r.first_fault_tick / sc.ticks_per_iteration());
+    for (std::size_t i = fault_iteration; i < r.theta.size(); ++i) {
+      EXPECT_EQ(r.theta[i], r.theta[fault_iteration]) << "seed " << seed << ": an update after the fault";
+    }
+    // The command stays finite and within the force limit throughout.
+    for (const TickRecord& t : r.series) {
+      ASSERT_TRUE(std::isfinite(t.u_n));
+      ASSERT_LE(std::fabs(t.u_n), sc.supervisor.force_max_n);
+    }
+  }
+}
+
+TEST(SupervisedLoop, DisabledLeavesTheLoopAsItWas) {
+  // supervisor.enabled false: the same numbers as with it on, on a clean
+  // scenario (it only ever acts on what the clean runs never show).
+  const Scenario on = load_scenario(kConfig + "scenario1_hv1.yaml");
+  Scenario off = on;
+  off.supervisor.enabled = false;
+  const RunResult a = run(on, 3), b = run(off, 3);
+  ASSERT_EQ(a.dies.size(), b.dies.size());
+  for (std::size_t i = 0; i < a.dies.size(); ++i) {
+    EXPECT_EQ(a.dies[i].sse_m, b.dies[i].sse_m);
+    EXPECT_EQ(a.dies[i].mae_m, b.dies[i].mae_m);
+  }
+}
+
+TEST(SupervisedLoop, ScenarioKeysNameTheirUnitsAndAreChecked) {
+  const Scenario sc = parse_scenario(
+      "dies: {offsets_um: [0]}\n"
+      "supervisor: {travel_max_mm: 50, following_error_max_um: 300, camera_timeout_ms: 20, safe_stop: ramp}\n");
+  EXPECT_DOUBLE_EQ(sc.supervisor.travel_max_m, 0.05);
+  EXPECT_DOUBLE_EQ(sc.supervisor.following_error_max_m, 300e-6);
+  EXPECT_DOUBLE_EQ(sc.supervisor.camera_timeout_s, 0.02);
+  EXPECT_EQ(sc.supervisor.safe_stop, SafeStopMode::kRamp);
+  const auto error_of = [](const std::string& yaml) {
+    try {
+      parse_scenario("dies: {offsets_um: [0]}\n" + yaml);
+    } catch (const ConfigError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(error_of("supervisor: {safe_stop: brake}\n").find("supervisor.safe_stop = 'brake'"), std::string::npos);
+  EXPECT_NE(error_of("supervisor: {force_max_n: -5}\n").find("supervisor.force_max_n = -5"), std::string::npos);
+  EXPECT_NE(error_of("supervisor: {travel_min_mm: 10, travel_max_mm: 5}\n").find("travel_max_m"), std::string::npos);
+  EXPECT_NE(error_of("supervisor: {following_errr_um: 5}\n").find("unknown key 'supervisor.following_errr_um'"),
+            std::string::npos);
+}
+
+TEST(SimulatedAmplifier, EnforcesItsOwnLimitWhateverTheControllerSends) {
+  // The drive side: 1e6 N and NaN from a broken controller become +-300 N and
+  // 0 N at the amplifier (table.amplifier_limit_n), and each is counted.
+  Scenario sc = parse_scenario("dies: {offsets_um: [0]}\nplant: {force_noise_n: 0}\n");
+  ASSERT_EQ(sc.amplifier_limit_n, 300.0);
+  SimulatedMachine m(sc, 1);
+  m.begin_tick(0);
+  m.apply_force(1e6);
+  EXPECT_EQ(m.amplifier_clamps(), 1u);
+  // 300 N on 4 kg for one period from rest (40 N s/m of damping: a hair less).
+  const double v = m.poi_velocity_m_per_s();
+  EXPECT_GT(v, 0.0);
+  EXPECT_LE(v, 300.0 / sc.plant.mass_kg * sc.h_encoder_s * (1.0 + 1e-9));
+  EXPECT_GT(v, 0.99 * 300.0 / sc.plant.mass_kg * sc.h_encoder_s);
+  m.begin_tick(1);
+  m.apply_force(std::nan(""));
+  EXPECT_EQ(m.amplifier_clamps(), 2u);
+  m.begin_tick(2);
+  m.apply_force(-250.0);
+  EXPECT_EQ(m.amplifier_clamps(), 2u) << "within the limit: untouched";
+  EXPECT_NE(parse_scenario_error("table: {amplifier_limit_n: 0}\n").find("table.amplifier_limit_n = 0"),
+            std::string::npos);
+}
