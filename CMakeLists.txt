@@ -225,6 +225,7 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
               poi_motion_ros)
   add_rostest(test/hardware.test DEPENDENCIES vision_node controller_node poi_motion_ros)
   add_rostest(test/attack.test DEPENDENCIES table_sim_node controller_node evaluator_node poi_motion_ros)
+  add_rostest(test/vision_sigkill.test DEPENDENCIES table_sim_node vision_node controller_node evaluator_node poi_motion_ros)
   add_rostest(test/bad_param.test ARGS bin_dir:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}
               DEPENDENCIES table_sim_node vision_node controller_node bag_recorder_node wirebonder_sim_node
               trial_controller_node rbf_ilc_node poi_motion_ros)

@@ -179,6 +179,18 @@ TEST(LockstepScheduler, AMissingAckIsWrittenOffAfterTheTimeoutAndCounted) {
   EXPECT_EQ(s.advance(2.1), Advance::kPublishEncoder);
 }
 
+TEST(LockstepScheduler, AProbeWrittenOffAtOnceHoldsNothing) {
+  // A frame published to a silent vision node is counted lost when it goes
+  // out: the encoder does not wait for it.
+  LockstepScheduler s(10, 0.5, 1e-3);
+  s.start(0.0);
+  s.begin_tick(0);
+  s.write_off(1);
+  s.require_acks(1);
+  EXPECT_EQ(s.outstanding(), 0u);
+  EXPECT_EQ(s.advance(0.0), Advance::kPublishEncoder);
+}
+
 TEST(LockstepScheduler, PacedRunsWaitForTheirWallTime) {
   const double h = 1e-3;
   LockstepScheduler s(100, 0.5, h, /*max_real_time_factor=*/2.0);

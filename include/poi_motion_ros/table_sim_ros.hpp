@@ -133,6 +133,7 @@ struct TableSimStats {
   std::uint64_t measurements_acked = 0;      //!< the controller's count (vision/ack)
   std::uint64_t late_measurements = 0;       //!< written off after ack_timeout_s (lock-step)
   std::uint64_t frames_without_vision = 0;   //!< full machine: frames not published: no vision node was up
+  std::uint64_t probe_frames = 0;            //!< frames published to a silent vision node, not waited for
   std::uint64_t frames_off_sensor = 0;       //!< full machine: ROI requested outside the sensor (not taken)
   std::uint64_t ack_waits = 0;               //!< ticks whose encoder had to wait for an ack
   std::uint64_t stale_commands = 0;          //!< commands for another tick than the one in flight
@@ -170,7 +171,10 @@ class TableSimRos {
     std::uint64_t seq;          //!< 1-based capture order of the published frames
     std::int64_t capture_tick;  //!< its capture
     poi_motion::VisionMeasurement::Ptr synthetic;  //!< synthetic machine: the measurement to publish then
+    bool probe = false;         //!< published to a silent vision node, not waited for
   };
+  static constexpr std::uint64_t kMaxConsecutiveLate = 2;  //!< write-offs in a row: the vision node is silent
+  static constexpr std::uint64_t kProbeEvery = 10;         //!< frames between probes of a silent one
 
   static TableSimOptions read_options(const ros::NodeHandle& pnh);
 
@@ -241,6 +245,7 @@ class TableSimRos {
   bool failed_ = false;
   bool recorder_ready_ = false;
   bool vision_was_up_ = true;
+  std::uint64_t consecutive_late_ = 0;  //!< ack timeouts in a row with a write-off (reset by any measurement)
   bool evaluator_ready_ = false;
   ros::WallTime start_wall_;
   //! Wall-time log throttles.

@@ -280,7 +280,10 @@ void TableSimRos::on_shutdown_timer(const ros::WallTimerEvent&) {
   ros::requestShutdown();  // idempotent: the repeats until the process ends are harmless
 }
 
-void TableSimRos::on_vision_measurement(const poi_motion::VisionMeasurement::ConstPtr&) {}
+void TableSimRos::on_vision_measurement(const poi_motion::VisionMeasurement::ConstPtr&) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  consecutive_late_ = 0;  // a vision node answers: frames are waited for again
+}
 
 void TableSimRos::on_pace_timer(const ros::WallTimerEvent&) {
   std::lock_guard<std::mutex> lock(mutex_);
@@ -391,12 +394,23 @@ void TableSimRos::begin_tick(std::int64_t k) {
     // controller runs on the encoder meanwhile and says so in its
     // diagnostics.  Only published frames are numbered, so the controller's
     // count of measurements stays comparable when a vision node comes back.
-    const bool vision_up = !full_ || vision_watch_sub_.getNumPublishers() > 0;
+    // A vision node killed without a word (SIGKILL) stays listed by the
+    // master: after kMaxConsecutiveLate frames written off in a row it is
+    // taken as gone, and only every kProbeEvery-th frame is published, not
+    // waited for (counted lost at once), until a measurement comes again.
+    const bool listed = !full_ || vision_watch_sub_.getNumPublishers() > 0;
+    const bool silent = full_ && consecutive_late_ >= kMaxConsecutiveLate;
+    const bool probe = listed && silent && frames_captured_ % kProbeEvery == 0;
+    const bool vision_up = listed && !silent;
     poi_motion::VisionMeasurement::Ptr held;
-    if (vision_up) {
+    if (vision_up || probe) {
       if (publish_frame(cap, stamp, &held)) {
         ++stats_.measurements_published;
-        if (!in_flight_.push(cap.release_tick, {stats_.measurements_published, cap.capture_tick, held})) {
+        if (probe) {
+          ++stats_.probe_frames;
+          schedule_->write_off(1);
+        }
+        if (!in_flight_.push(cap.release_tick, {stats_.measurements_published, cap.capture_tick, held, probe})) {
           // Released never: written off after ack_timeout_s like a lost one.
           ROS_ERROR("table_sim: tick %lld: more than 256 measurements in flight; one dropped",
                     static_cast<long long>(k));
@@ -408,6 +422,7 @@ void TableSimRos::begin_tick(std::int64_t k) {
     if (vision_up != vision_was_up_) {
       ROS_WARN("table_sim: tick %lld: %s", static_cast<long long>(k),
                vision_up ? "a vision node is back; frames are published and waited for again"
+               : listed  ? "the vision node is listed but silent: every 10th frame is published, none waited for"
                          : "no vision node: frames are neither published nor waited for");
       vision_was_up_ = vision_up;
     }
@@ -416,7 +431,7 @@ void TableSimRos::begin_tick(std::int64_t k) {
   // vision node is told to report the frame; the controller must hold
   // everything up to the latest of them (measurements travel in order).
   in_flight_.release(k, [this](const InFlight& f) {
-    schedule_->require_acks(f.seq);
+    if (!f.probe) schedule_->require_acks(f.seq);
     if (f.synthetic) {
       measurement_pub_.publish(f.synthetic);
     } else {
@@ -482,6 +497,7 @@ void TableSimRos::handle_ack(std::uint64_t count) {
 
 void TableSimRos::handle_ack_timeout() {
   const std::uint64_t late = schedule_->ack_timeout(wall_now_s());
+  if (late > 0) ++consecutive_late_;
   if (late > 0 && due(&last_late_warning_)) {
     ROS_WARN("table_sim: tick %lld: no ack for %llu measurement(s) after %g s; going on (%llu late so far; "
              "the run is no longer the single-process one)",
@@ -601,6 +617,7 @@ void TableSimRos::publish_diagnostics() {
   st.values.push_back(diag_kv("measurements published", counts.measurements_published));
   st.values.push_back(diag_kv("late measurements", counts.late_measurements));
   st.values.push_back(diag_kv("frames without vision", counts.frames_without_vision));
+  st.values.push_back(diag_kv("probe frames", counts.probe_frames));
   st.values.push_back(diag_kv("refused commands", counts.rejected_commands));
   st.values.push_back(diag_kv("watchdog ticks", counts.watchdog_ticks));
   st.values.push_back(diag_kv("amplifier clamps", counts.amplifier_clamps));

@@ -167,6 +167,8 @@ class LockstepScheduler {
   //! an earlier wait, or before ack_timeout_s) writes off nothing and returns 0.
   std::uint64_t ack_timeout(double now_s);
   Command command(std::uint64_t tick);
+  //! Counts n measurements as lost at once (published but not waited for).
+  void write_off(std::uint64_t n) { written_off_ += n; }
 
   Phase phase() const { return phase_; }
   std::int64_t tick() const { return k_; }
