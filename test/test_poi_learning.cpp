@@ -272,3 +272,18 @@ TEST(PoiLearning, LearnedThetaCarriesToAnotherTask) {
 
 }  // namespace
 }  // namespace poi_motion
+
+TEST(RefuseFeedforwardUpdate, NamesWhyAnUpdateMustNotRun) {
+  using poi_motion::refuse_feedforward_update;
+  const std::vector<double> f = {0.0, 1.5, -2.0, 0.5};
+  EXPECT_EQ(refuse_feedforward_update(1e-6, 5e-7, f, 10.0), "");
+  EXPECT_EQ(refuse_feedforward_update(1e-6, 1e-6, f, 10.0), "") << "an unchanged cost is no rise";
+  EXPECT_NE(refuse_feedforward_update(1e-6, 2e-6, f, 10.0).find("raised the cost"), std::string::npos);
+  EXPECT_NE(refuse_feedforward_update(1e-6, std::nan(""), f, 10.0).find("not finite"), std::string::npos);
+  const std::string big = refuse_feedforward_update(1e-6, 5e-7, f, 1.5);
+  EXPECT_NE(big.find("-2 N at sample 2"), std::string::npos) << big;
+  EXPECT_NE(big.find("|f| <= 1.5 N"), std::string::npos) << big;
+  std::vector<double> g = f;
+  g[1] = std::nan("");
+  EXPECT_NE(refuse_feedforward_update(1e-6, 5e-7, g, 10.0).find("sample 1"), std::string::npos);
+}

@@ -22,7 +22,9 @@
 // announces the next trial at once).  The PID starts from rest each trial.
 // Parameters  ~setup_file, ~models_file, ~learning_file (required), ~task
 //             ("default" | "second"), ~trials (int in [1, 10000], default 5),
-//             ~learn (bool, default true),
+//             ~learn (bool, default true), ~max_feedforward_n (N, default 20 x the
+//             peak of trial 0's feedforward: a learned one above it anywhere is refused, as is
+//             one whose update raised its cost; theta_j is kept and the refusal logged),
 //             ~initial_theta (list of numbers; default: 0, the rigid-body start).
 //
 // Threading: callbacks lock one mutex.  Not real-time safe per trial (the
@@ -84,6 +86,8 @@ class TrialControllerRos {
   std::size_t next_k_ = 0;             //!< next expected sample of the trial
   std::size_t acc_received_ = 0;
   std::uint64_t ignored_samples_ = 0;
+  std::uint64_t updates_refused_ = 0;   //!< feedforward updates not applied (theta_j kept)
+  double max_feedforward_n_ = 0.0;      //!< ~max_feedforward_n
 
   ros::Publisher command_pub_, data_pub_, task_pub_;
   ros::Subscriber encoder_sub_, accel_sub_, ff_sub_;

@@ -278,4 +278,22 @@ LearningUpdate PoiLearner::update(const TrialSignals& t, const FeedforwardParame
   return u;
 }
 
+std::string refuse_feedforward_update(double cost_initial, double cost_final, const std::vector<double>& f_next_n,
+                                      double max_abs_n) {
+  if (!(std::isfinite(cost_initial) && std::isfinite(cost_final))) {
+    return "its cost is not finite (" + format_value(cost_initial) + " -> " + format_value(cost_final) + ")";
+  }
+  // A tolerance for rounding: the update may leave the cost where it was.
+  if (cost_final > cost_initial * (1.0 + 1e-9) + 1e-300) {
+    return "it raised the cost (" + format_value(cost_initial) + " -> " + format_value(cost_final) + ")";
+  }
+  for (std::size_t k = 0; k < f_next_n.size(); ++k) {
+    if (!(std::fabs(f_next_n[k]) <= max_abs_n)) {
+      return "its feedforward is " + format_value(f_next_n[k]) + " N at sample " + std::to_string(k) +
+             " (accepted: |f| <= " + format_value(max_abs_n) + " N)";
+    }
+  }
+  return "";
+}
+
 }  // namespace poi_motion

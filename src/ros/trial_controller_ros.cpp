@@ -1,5 +1,6 @@
 #include "poi_motion_ros/trial_controller_ros.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -49,6 +50,11 @@ TrialControllerRos::TrialControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh)
   task_pub_ = nh_.advertise<poi_motion::LearningTask>("controller/trial", 10, /*latch=*/true);
   std::lock_guard<std::mutex> lock(mutex_);
   begin_trial(0, p0);  // throws for a theta whose B is unstable
+  // The learned feedforward may not exceed ~max_feedforward_n anywhere
+  // (default: 20 x the peak of trial 0's: the learned one reaches ~5.6 x on the flexible machine).
+  double peak0 = 0.0;
+  for (double f : f_) peak0 = std::max(peak0, std::fabs(f));
+  max_feedforward_n_ = optional_param(pnh_, "max_feedforward_n", 20.0 * peak0, "a number of newtons", 1e-9, 1e9);
   ff_sub_ = nh_.subscribe("feedforward", 10, &TrialControllerRos::on_feedforward, this, hints);
   accel_sub_ = nh_.subscribe("accelerometer", kQueue, &TrialControllerRos::on_accelerometer, this, hints);
   encoder_sub_ = nh_.subscribe("encoder", kQueue, &TrialControllerRos::on_encoder, this, hints);
@@ -168,8 +174,13 @@ void TrialControllerRos::on_feedforward(const poi_motion::FeedforwardParams::Con
   p.kv_n_s_per_m = msg->kv_n_s_per_m;
   p.ka_kg = msg->ka_kg;
   try {
+    // Refused, theta_j kept, when the update raised its cost or leaves the bounds.
+    const std::string why = poi_motion::refuse_feedforward_update(msg->cost_initial, msg->cost_final,
+                                                                  learner_->feedforward(p, ref_), max_feedforward_n_);
+    if (!why.empty()) throw poi_motion::ConfigError(why);
     begin_trial(msg->trial, p);
   } catch (const std::exception& e) {
+    ++updates_refused_;
     // Never applied silently: keep theta_j and say why.
     ROS_ERROR("trial_controller: feedforward for trial %u refused (%s); keeping theta of trial %u", msg->trial,
               e.what(), trial_);

@@ -142,4 +142,11 @@ class PoiLearner {
   TwoMassParams fitted_;
 };
 
+//! Why a learned feedforward must not be applied, or "" when it may: its
+//! update raised the cost it minimised (cost_final > cost_initial), or the
+//! feedforward it gives on the task is not finite or exceeds max_abs_n
+//! anywhere.  The caller keeps theta_j instead (trial_controller).
+std::string refuse_feedforward_update(double cost_initial, double cost_final, const std::vector<double>& f_next_n,
+                                      double max_abs_n);
+
 }  // namespace poi_motion
