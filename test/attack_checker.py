@@ -12,8 +12,9 @@ the live topics with a few lines of rospy, as issue 12 found them:
 
 Outcome: no node dies, the run ends (sim/evaluation_done), every rejection is
 counted in /diagnostics, the supervisor faults on the jump with its reason
-on controller/supervisor, and the table stays inside the supervisor's travel
-window and within 2 mm of where the fault found it: no abort, no hang, no
+on controller/supervisor, the table stays inside the supervisor's travel
+window and within 2 mm of where the fault found it until the operator's
+controller/reset_fault, after which the job goes on: no abort, no hang, no
 runaway.
 """
 import os
@@ -35,10 +36,10 @@ import live_wait  # noqa: E402
 class Attack(unittest.TestCase):
     def test_attacks_are_refused_counted_and_end_in_a_safe_stop(self):
         import_messages()
-        from poi_motion.msg import EncoderSample, ForceCommand, SimTruth, SupervisorStatus, TrialSummary, \
-            VisionMeasurement
+        from poi_motion.msg import ControllerTask, EncoderSample, ForceCommand, SimTruth, SupervisorStatus, \
+            TrialSummary, VisionMeasurement
         lock = threading.Lock()
-        state = {"encoder": None, "diag": {}, "sup": [], "truth": [], "done": None}
+        state = {"encoder": None, "diag": {}, "sup": [], "truth": [], "done": None, "tasks": []}
 
         def on_encoder(m):
             with lock:
@@ -63,14 +64,12 @@ class Attack(unittest.TestCase):
 
         # The simulator holds tick 0 until this checker listens (summary_listeners:=1).
         rospy.Subscriber("/sim/trial_summary", TrialSummary, lambda m: None, queue_size=100)
+        rospy.Subscriber("/controller/task", ControllerTask, lambda m: state["tasks"].append(m), queue_size=100)
         rospy.Subscriber("/encoder", EncoderSample, on_encoder, queue_size=1)
         rospy.Subscriber("/diagnostics", DiagnosticArray, on_diag, queue_size=1000)
         rospy.Subscriber("/controller/supervisor", SupervisorStatus, on_sup, queue_size=100)
         rospy.Subscriber("/sim/truth", SimTruth, on_truth, queue_size=100000)
         rospy.Subscriber("/sim/evaluation_done", UInt64, on_done, queue_size=1)
-        vision = rospy.Publisher("/vision/measurement", VisionMeasurement, queue_size=10)
-        encoder = rospy.Publisher("/encoder", EncoderSample, queue_size=10)
-        command = rospy.Publisher("/command", ForceCommand, queue_size=1000)
         timeout = rospy.get_param("~timeout_s", 150.0)
 
         wait_for = live_wait.Waiter(self, lock, timeout).wait_for
@@ -80,6 +79,11 @@ class Attack(unittest.TestCase):
                 return state["encoder"]
 
         wait_for("the run to start", lambda: state["encoder"] is not None and state["encoder"].tick > 400)
+        # The attacker's publishers only now: a publisher of command or
+        # vision/measurement counts as a peer for the simulator's start.
+        vision = rospy.Publisher("/vision/measurement", VisionMeasurement, queue_size=10)
+        encoder = rospy.Publisher("/encoder", EncoderSample, queue_size=10)
+        command = rospy.Publisher("/command", ForceCommand, queue_size=1000)
         time.sleep(0.5)  # our publishers connected
 
         # vision_huge, vision_nan
@@ -115,6 +119,17 @@ class Attack(unittest.TestCase):
         encoder.publish(e)
 
         wait_for("the supervisor's fault", lambda: any(s.state in (s.FAULT, s.STOPPED) for s in state["sup"]))
+        # The operator's reset: the jump is over, so it is granted, the
+        # supervisor is ok again and the job goes on.
+        from std_srvs.srv import Trigger
+        rospy.wait_for_service("/controller/reset_fault", timeout=10)
+        time.sleep(0.2)
+        with lock:
+            dies_at_reset = len(state["tasks"])
+        reply = rospy.ServiceProxy("/controller/reset_fault", Trigger)()
+        print("reset_fault: success %s: %s" % (reply.success, reply.message))
+        self.assertTrue(reply.success, reply.message)
+        wait_for("the supervisor ok again", lambda: state["sup"][-1].state in (0, 1))
         wait_for("the end of the run (sim/evaluation_done)", lambda: state["done"] is not None)
         time.sleep(0.5)  # the last diagnostics
 
@@ -123,6 +138,12 @@ class Attack(unittest.TestCase):
             diag = dict(state["diag"])
             truth = list(state["truth"])
         fault = next(s for s in sup if s.state == s.FAULT)
+        with lock:
+            tasks = list(state["tasks"])
+        # The job waited through the fault and goes on after the reset (the
+        # machine's own clock ran on, so the run ends before the job's last die).
+        print("dies begun: %d at the reset, %d at the end" % (dies_at_reset, len(tasks)))
+        self.assertGreater(len(tasks), dies_at_reset, "the job did not go on after the reset")
         print("supervisor: %s (%g, limit %g), safe stop %s" % (fault.reason, fault.value, fault.limit,
                                                                 fault.safe_stop))
         self.assertIn("sequence jump", fault.reason)
@@ -133,18 +154,23 @@ class Attack(unittest.TestCase):
         self.assertGreaterEqual(int(ctl["encoder jumps"]), 1)
         self.assertGreaterEqual(int(ctl["measurements refused"]), 2)
         # The 1e300 sample either came first (refused, run as missing) or after
-        # the genuine one (an old tick, ignored): counted either way.
-        self.assertGreaterEqual(int(ctl["encoder samples rejected"]) + int(ctl["encoder stale"]), 1)
-        self.assertIn(ctl["supervisor state"], ("fault", "stopped"))
+        # the genuine one (a repeat of the latest tick, answered with the same
+        # command): counted either way.
+        self.assertGreaterEqual(int(ctl["encoder samples rejected"]) + int(ctl["encoder stale"]) +
+                                int(ctl["encoder repeats answered"]), 1)
+        self.assertIn(ctl["supervisor state"], ("ok", "degraded"))  # after the reset
+        self.assertGreaterEqual(int(ctl["supervisor transitions"]), 2)
         self.assertGreaterEqual(int(sim["stale commands"]), 400)
         # The table: inside the travel window all along, and after the fault
         # within 2 mm of where it was.
         self.assertTrue(all(abs(x) < 0.2 for _, x in truth))
         fault_tick = fault.header.stamp.to_sec() / 125e-6
-        at_fault = [x for k, x in truth if k >= fault_tick]
+        reset = next(s for s in sup if s.state == s.OK and s.header.stamp > fault.header.stamp)
+        reset_tick = reset.header.stamp.to_sec() / 125e-6
+        at_fault = [x for k, x in truth if fault_tick <= k <= reset_tick]
         self.assertTrue(at_fault, "no truth after the fault")
         drift = max(abs(x - at_fault[0]) for x in at_fault)
-        print("table after the fault: %d ticks, max drift %.1f um" % (len(at_fault), drift * 1e6))
+        print("table between the fault and the reset: %d ticks, max drift %.1f um" % (len(at_fault), drift * 1e6))
         self.assertLess(drift, 2e-3)
         # Every node is still there.
         import rosnode

@@ -26,6 +26,8 @@
 // Threading: callbacks lock one mutex, so a multi-threaded queue is safe.
 #pragma once
 
+#include <atomic>
+
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -82,6 +84,7 @@ class BagRecorderRos {
   ros::WallTime last_message_;
   std::map<std::string, std::uint64_t> counts_;
   std::uint64_t total_ = 0;
+  std::atomic<std::uint64_t> callback_errors_{0};  //!< exceptions caught in callbacks (guard_callback)
 };
 
 }  // namespace poi_motion_ros

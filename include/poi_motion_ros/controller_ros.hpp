@@ -54,6 +54,8 @@
 // allocates nothing; the wrapper allocates the published messages.
 #pragma once
 
+#include <atomic>
+
 #include <chrono>
 #include <cstdint>
 #include <mutex>
@@ -65,6 +67,7 @@
 
 #include <actionlib/server/simple_action_server.h>
 #include <poi_motion/EncoderSample.h>
+#include <poi_motion/ForceCommand.h>
 #include <sensor_msgs/JointState.h>
 #include <poi_motion/PlaceDiesAction.h>
 #include <std_srvs/Trigger.h>
@@ -154,6 +157,8 @@ class ControllerRos {
   std::uint64_t encoder_gaps_ = 0;     //!< ticks run without their encoder sample
   std::uint64_t encoder_stale_ = 0;    //!< old or repeated encoder samples ignored
   std::uint64_t measurements_rejected_ = 0;  //!< FOUND measurements with an implausible field
+  std::uint64_t encoder_repeats_ = 0;  //!< the latest sample again: its command re-sent
+  poi_motion::ForceCommand::Ptr last_command_;  //!< the answer to the latest sample
   std::uint64_t encoder_jumps_ = 0;    //!< sequence jumps beyond the supervisor's window (not filled)
   std::uint64_t encoder_rejected_ = 0; //!< samples with a non-finite or implausible position (run as missing)
   std::uint64_t bad_stamps_ = 0;       //!< measurements whose stamp gives no control period
@@ -177,6 +182,7 @@ class ControllerRos {
   double max_callback_s_ = 0.0;           //!< longest callback [s] since start
 
   ros::WallTimer ack_poll_timer_;         //!< until vision/ack is advertised (last: stopped first)
+  std::atomic<std::uint64_t> callback_errors_{0};  //!< exceptions caught in callbacks (guard_callback)
 };
 
 }  // namespace poi_motion_ros

@@ -32,6 +32,8 @@
 // hidden); a die without its truth is not scored and named on shutdown.
 #pragma once
 
+#include <atomic>
+
 #include <ros/ros.h>
 
 #include <cstdint>
@@ -99,6 +101,7 @@ class EvaluatorRos {
   ros::Subscriber task_sub_, estimate_sub_, truth_sub_;
   ros::WallTimer ready_timer_, grace_timer_;
   bool end_seen_ = false;  //!< the end-of-run truth arrived
+  std::atomic<std::uint64_t> callback_errors_{0};  //!< exceptions caught in callbacks (guard_callback)
 };
 
 }  // namespace poi_motion_ros

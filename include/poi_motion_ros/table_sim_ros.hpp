@@ -77,6 +77,8 @@
 // the controller.
 #pragma once
 
+#include <atomic>
+
 #include <ros/ros.h>
 
 #include <cstdint>
@@ -120,6 +122,9 @@ struct TableSimOptions {
   double max_real_time_factor = 0.0;   //!< ~max_real_time_factor: lock-step paced to at most this
                                        //!< multiple of real time (0 = as fast as it goes)
   double recorder_close_timeout_s = 60.0;  //!< ~recorder_close_timeout_s: longest wait for recorder/closed [s]
+  double command_wait_s = 5.0;         //!< ~command_wait_s: lock-step, wall time a tick waits for its command
+                                       //!< before its encoder sample goes out again, and as long again before
+                                       //!< 0 N is applied and the run goes on (no hang on a lost command)
   int command_timeout_ticks = 8;       //!< ~command_timeout_ticks: wall clock, the drive's watchdog: a
                                        //!< command older than this many ticks is not applied (0 N instead)
   //! Throws poi_motion::ConfigError naming the parameter (`ns`: the private namespace, e.g. "/table_sim/").
@@ -143,6 +148,7 @@ struct TableSimStats {
   std::uint64_t bad_rois = 0;                //!< camera_roi_m not finite or off [-10, 10] m (previous kept)
   std::uint64_t watchdog_ticks = 0;          //!< wall clock: ticks at 0 N, the last command too old
   std::uint64_t amplifier_clamps = 0;        //!< forces the amplifier clamped to its limit
+  std::uint64_t command_timeouts = 0;        //!< lock-step: ~command_wait_s passed without the command
   double max_timer_lateness_s = 0.0;         //!< wall-clock mode: worst tick-timer lateness [s]
   double wall_time_s = 0.0;                  //!< from tick 0 to the last force [s]
 };
@@ -188,6 +194,7 @@ class TableSimRos {
   void on_recorder_ready(const std_msgs::Bool::ConstPtr& msg);
   void on_vision_measurement(const poi_motion::VisionMeasurement::ConstPtr& msg);
   void on_pace_timer(const ros::WallTimerEvent& ev);
+  void on_command_watch(const ros::WallTimerEvent& ev);  //!< lock-step: a command that never comes
   void on_recorder_closed(const std_msgs::UInt64::ConstPtr& msg);
   void on_evaluator_ready(const std_msgs::Bool::ConstPtr& msg);
   void on_evaluation_done(const std_msgs::UInt64::ConstPtr& msg);
@@ -245,6 +252,8 @@ class TableSimRos {
   bool failed_ = false;
   bool recorder_ready_ = false;
   bool vision_was_up_ = true;
+  ros::WallTime encoder_out_wall_;      //!< lock-step: when the encoder of the tick in flight went out
+  bool encoder_resent_ = false;         //!< and whether it went out again
   std::uint64_t consecutive_late_ = 0;  //!< ack timeouts in a row with a write-off (reset by any measurement)
   bool evaluator_ready_ = false;
   ros::WallTime start_wall_;
@@ -264,8 +273,9 @@ class TableSimRos {
   std::unique_ptr<tf2_ros::StaticTransformBroadcaster> static_tf_;  //!< world -> camera (the camera's pose)
   ros::Subscriber command_sub_, ack_sub_, recorder_ready_sub_, recorder_closed_sub_,
       vision_watch_sub_, evaluator_ready_sub_, evaluation_done_sub_;
-  ros::WallTimer ack_timer_, start_timer_, shutdown_timer_, pace_timer_;
+  ros::WallTimer ack_timer_, start_timer_, shutdown_timer_, pace_timer_, command_watch_timer_;
   ros::SteadyTimer wall_tick_timer_;
+  std::atomic<std::uint64_t> callback_errors_{0};  //!< exceptions caught in callbacks (guard_callback)
 };
 
 }  // namespace poi_motion_ros

@@ -32,6 +32,8 @@
 // published message.
 #pragma once
 
+#include <atomic>
+
 #include <cstdint>
 #include <memory>
 #include <mutex>
@@ -91,6 +93,7 @@ class TrialControllerRos {
 
   ros::Publisher command_pub_, data_pub_, task_pub_;
   ros::Subscriber encoder_sub_, accel_sub_, ff_sub_;
+  std::atomic<std::uint64_t> callback_errors_{0};  //!< exceptions caught in callbacks (guard_callback)
 };
 
 }  // namespace poi_motion_ros

@@ -32,6 +32,8 @@
 // is safe (but frames are then not guaranteed to be processed in order).
 #pragma once
 
+#include <atomic>
+
 #include <cstdint>
 #include <map>
 #include <mutex>
@@ -109,6 +111,7 @@ class VisionRos {
   std::uint64_t window_found_ = 0;                          //!< kFound results in the current window
   std::vector<double> latency_s_;                           //!< processing times of the current window [s]
   std::vector<double> latency_scratch_s_;                   //!< for percentiles, preallocated
+  std::atomic<std::uint64_t> callback_errors_{0};  //!< exceptions caught in callbacks (guard_callback)
 };
 
 }  // namespace poi_motion_ros

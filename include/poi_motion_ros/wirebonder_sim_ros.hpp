@@ -41,6 +41,8 @@
 // Threading: callbacks lock one mutex.  Not real-time safe (the simulator).
 #pragma once
 
+#include <atomic>
+
 #include <cstdint>
 #include <memory>
 #include <mutex>
@@ -119,6 +121,7 @@ class WirebonderSimRos {
   ros::Subscriber command_sub_, task_sub_, evaluator_ready_sub_, evaluation_done_sub_, recorder_ready_sub_,
       recorder_closed_sub_;
   ros::WallTimer start_timer_, shutdown_timer_;
+  std::atomic<std::uint64_t> callback_errors_{0};  //!< exceptions caught in callbacks (guard_callback)
 };
 
 }  // namespace poi_motion_ros

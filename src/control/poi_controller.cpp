@@ -254,6 +254,9 @@ double PoiController::tick(double z_encoder_m, std::uint64_t sequence) {
     // Closed form and allocation-free; the limits were validated at construction.
     x_start_ = kf_.table_position_m();
     L0_ = p_.target_m - (x_start_ + d_nom_ + b);
+    // A non-finite estimate (the supervisor faults on it this tick) plans no
+    // move instead of throwing out of the real-time tick.
+    if (!std::isfinite(L0_)) L0_ = 0.0;
     traj_ = JerkLimitedTrajectory::plan(0.0, L0_, p_.trajectory);
     plan_pending_ = false;
     iter_k_ = 0;

@@ -1,5 +1,7 @@
 #include "poi_motion_ros/bag_recorder_ros.hpp"
 
+#include "poi_motion_ros/callback_guard.hpp"
+
 #include <algorithm>
 #include <filesystem>
 #include <sstream>
@@ -77,32 +79,34 @@ std::map<std::string, std::uint64_t> BagRecorderRos::counts() const {
 
 void BagRecorderRos::on_message(const std::string& topic,
                                 const ros::MessageEvent<topic_tools::ShapeShifter const>& ev) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  if (!open_) return;
-  const ros::Time t = std::max(ev.getReceiptTime(), ros::TIME_MIN);
-  try {
-    bag_.write(topic, t, *ev.getConstMessage(), ev.getConnectionHeaderPtr());
-  } catch (const std::exception& e) {
-    // A full disk or a write error stops the recording, never the loop or
-    // the manager: what was written stays (rosbag reindex recovers it).
-    ROS_ERROR("recorder: writing %s to %s failed (%s): the recording stops here after %llu messages; "
-              "the run goes on", topic.c_str(), path_.c_str(), e.what(), static_cast<unsigned long long>(total_));
-    ++write_errors_;
-    failed_ = true;
-    close_bag();
-    return;
-  }
-  ++counts_[topic];
-  ++total_;
-  last_message_ = ros::WallTime::now();
-  if (topic == summary_topic_) {
-    const topic_tools::ShapeShifter& m = *ev.getConstMessage();
-    if (m.getDataType() == ros::message_traits::datatype<poi_motion::TrialSummary>()) {
-      run_over_ = run_over_ || m.instantiate<poi_motion::TrialSummary>()->last;
-    } else if (m.getDataType() == ros::message_traits::datatype<poi_motion::LearningSummary>()) {
-      run_over_ = run_over_ || m.instantiate<poi_motion::LearningSummary>()->last;
+  guard_callback("recorder", "message", &callback_errors_, [&] {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!open_) return;
+    const ros::Time t = std::max(ev.getReceiptTime(), ros::TIME_MIN);
+    try {
+      bag_.write(topic, t, *ev.getConstMessage(), ev.getConnectionHeaderPtr());
+    } catch (const std::exception& e) {
+      // A full disk or a write error stops the recording, never the loop or
+      // the manager: what was written stays (rosbag reindex recovers it).
+      ROS_ERROR("recorder: writing %s to %s failed (%s): the recording stops here after %llu messages; "
+                "the run goes on", topic.c_str(), path_.c_str(), e.what(), static_cast<unsigned long long>(total_));
+      ++write_errors_;
+      failed_ = true;
+      close_bag();
+      return;
     }
-  }
+    ++counts_[topic];
+    ++total_;
+    last_message_ = ros::WallTime::now();
+    if (topic == summary_topic_) {
+      const topic_tools::ShapeShifter& m = *ev.getConstMessage();
+      if (m.getDataType() == ros::message_traits::datatype<poi_motion::TrialSummary>()) {
+        run_over_ = run_over_ || m.instantiate<poi_motion::TrialSummary>()->last;
+      } else if (m.getDataType() == ros::message_traits::datatype<poi_motion::LearningSummary>()) {
+        run_over_ = run_over_ || m.instantiate<poi_motion::LearningSummary>()->last;
+      }
+    }
+  });
 }
 
 void BagRecorderRos::on_poll(const ros::WallTimerEvent&) {

@@ -1,5 +1,7 @@
 #include "poi_motion_ros/controller_ros.hpp"
 
+#include "poi_motion_ros/callback_guard.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -90,25 +92,27 @@ void ControllerRos::advertise_command() {
 }
 
 void ControllerRos::on_goal() {
-  std::lock_guard<std::mutex> lock(mutex_);
-  const auto goal = action_->acceptNewGoal();
-  try {
-    if (goal->die_nominal_m.size() > 100000) {
-      throw poi_motion::ConfigError("goal.die_nominal_m (length) = " + std::to_string(goal->die_nominal_m.size()) +
-                                    ": must list at most 100000 dies");
+  guard_callback("controller", "goal", &callback_errors_, [&] {
+    std::lock_guard<std::mutex> lock(mutex_);
+    const auto goal = action_->acceptNewGoal();
+    try {
+      if (goal->die_nominal_m.size() > 100000) {
+        throw poi_motion::ConfigError("goal.die_nominal_m (length) = " + std::to_string(goal->die_nominal_m.size()) +
+                                      ": must list at most 100000 dies");
+      }
+      ctl_.start_job(goal->die_nominal_m);  // validates: at least one die, every offset finite
+    } catch (const std::exception& e) {
+      ROS_ERROR("controller: job refused: %s", e.what());
+      action_->setAborted(poi_motion::PlaceDiesResult(), e.what());
+      return;
     }
-    ctl_.start_job(goal->die_nominal_m);  // validates: at least one die, every offset finite
-  } catch (const std::exception& e) {
-    ROS_ERROR("controller: job refused: %s", e.what());
-    action_->setAborted(poi_motion::PlaceDiesResult(), e.what());
-    return;
-  }
-  goal_job_ = true;
-  result_ = poi_motion::PlaceDiesResult();
-  tracked_die_ = -1;
-  published_die_ = -1;
-  ROS_INFO("controller: job of %zu dies accepted (controller/place_dies)", goal->die_nominal_m.size());
-  advertise_command();
+    goal_job_ = true;
+    result_ = poi_motion::PlaceDiesResult();
+    tracked_die_ = -1;
+    published_die_ = -1;
+    ROS_INFO("controller: job of %zu dies accepted (controller/place_dies)", goal->die_nominal_m.size());
+    advertise_command();
+  });
 }
 
 void ControllerRos::on_preempt() {
@@ -175,11 +179,13 @@ std::uint64_t ControllerRos::ticks() const {
 }
 
 void ControllerRos::on_measurement(const poi_motion::VisionMeasurementConstPtr& msg) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  auto ack = boost::make_shared<std_msgs::UInt64>();
-  ack->data = handle_measurement(*msg);
-  // Not advertised yet: the simulator does not start before it is.
-  if (ack_pub_) ack_pub_.publish(ack);
+  guard_callback("controller", "measurement", &callback_errors_, [&] {
+    std::lock_guard<std::mutex> lock(mutex_);
+    auto ack = boost::make_shared<std_msgs::UInt64>();
+    ack->data = handle_measurement(*msg);
+    // Not advertised yet: the simulator does not start before it is.
+    if (ack_pub_) ack_pub_.publish(ack);
+  });
 }
 
 void ControllerRos::on_ack_poll(const ros::WallTimerEvent&) {
@@ -191,47 +197,51 @@ void ControllerRos::on_ack_poll(const ros::WallTimerEvent&) {
 }
 
 void ControllerRos::on_encoder(const poi_motion::EncoderSampleConstPtr& msg) {
-  const Clock::time_point arrival = wall_clock_ ? Clock::now() : Clock::time_point{};
-  std::lock_guard<std::mutex> lock(mutex_);
-  handle_encoder(*msg, arrival);
-  if (wall_clock_) {
-    const double callback_s = std::chrono::duration<double>(Clock::now() - arrival).count();
-    max_callback_s_ = std::max(max_callback_s_, callback_s);
-    if (callback_s > h_encoder_s_) ++deadline_misses_;
-  }
+  guard_callback("controller", "encoder", &callback_errors_, [&] {
+    const Clock::time_point arrival = wall_clock_ ? Clock::now() : Clock::time_point{};
+    std::lock_guard<std::mutex> lock(mutex_);
+    handle_encoder(*msg, arrival);
+    if (wall_clock_) {
+      const double callback_s = std::chrono::duration<double>(Clock::now() - arrival).count();
+      max_callback_s_ = std::max(max_callback_s_, callback_s);
+      if (callback_s > h_encoder_s_) ++deadline_misses_;
+    }
+  });
 }
 
 void ControllerRos::on_joint_state(const sensor_msgs::JointStateConstPtr& msg) {
-  const Clock::time_point arrival = wall_clock_ ? Clock::now() : Clock::time_point{};
-  std::lock_guard<std::mutex> lock(mutex_);
-  // The axis: ~joint_name, or the first joint.
-  std::size_t i = 0;
-  if (!joint_name_.empty()) {
-    i = static_cast<std::size_t>(std::find(msg->name.begin(), msg->name.end(), joint_name_) - msg->name.begin());
-  }
-  if (i >= msg->position.size()) {
-    ++joint_states_refused_;
-    ROS_WARN_THROTTLE(1.0, "controller: joint_states without a position for joint '%s' (%zu names, %zu positions): "
-                      "refused (%llu so far)", joint_name_.c_str(), msg->name.size(), msg->position.size(),
-                      static_cast<unsigned long long>(joint_states_refused_));
-    return;
-  }
-  // JointState has no sequence number: the sample's period follows from its
-  // stamp on the first sample's clock.
-  poi_motion::EncoderSample e;
-  e.header = msg->header;
-  if (!have_clock_) {
-    e.tick = 0;
-  } else {
-    const double ticks = std::round((msg->header.stamp - clock_stamp_).toSec() / h_encoder_s_);
-    if (!(ticks >= 0.0 && ticks < 1e15)) {
+  guard_callback("controller", "joint_state", &callback_errors_, [&] {
+    const Clock::time_point arrival = wall_clock_ ? Clock::now() : Clock::time_point{};
+    std::lock_guard<std::mutex> lock(mutex_);
+    // The axis: ~joint_name, or the first joint.
+    std::size_t i = 0;
+    if (!joint_name_.empty()) {
+      i = static_cast<std::size_t>(std::find(msg->name.begin(), msg->name.end(), joint_name_) - msg->name.begin());
+    }
+    if (i >= msg->position.size()) {
       ++joint_states_refused_;
+      ROS_WARN_THROTTLE(1.0, "controller: joint_states without a position for joint '%s' (%zu names, %zu positions): "
+                        "refused (%llu so far)", joint_name_.c_str(), msg->name.size(), msg->position.size(),
+                        static_cast<unsigned long long>(joint_states_refused_));
       return;
     }
-    e.tick = clock_tick_ + static_cast<std::uint64_t>(ticks);
-  }
-  e.position_m = msg->position[i];
-  handle_encoder(e, arrival);
+    // JointState has no sequence number: the sample's period follows from its
+    // stamp on the first sample's clock.
+    poi_motion::EncoderSample e;
+    e.header = msg->header;
+    if (!have_clock_) {
+      e.tick = 0;
+    } else {
+      const double ticks = std::round((msg->header.stamp - clock_stamp_).toSec() / h_encoder_s_);
+      if (!(ticks >= 0.0 && ticks < 1e15)) {
+        ++joint_states_refused_;
+        return;
+      }
+      e.tick = clock_tick_ + static_cast<std::uint64_t>(ticks);
+    }
+    e.position_m = msg->position[i];
+    handle_encoder(e, arrival);
+  });
 }
 
 std::uint64_t ControllerRos::handle_measurement(const poi_motion::VisionMeasurement& m) {
@@ -263,6 +273,13 @@ std::uint64_t ControllerRos::handle_measurement(const poi_motion::VisionMeasurem
 }
 
 void ControllerRos::handle_encoder(const poi_motion::EncoderSample& e, Clock::time_point arrival) {
+  if (last_command_ && e.tick + 1 == next_tick_ && e.tick == last_command_->tick) {
+    // The latest sample again (a machine that did not get our answer sends
+    // it once more): the same answer, nothing run twice.
+    ++encoder_repeats_;
+    if (force_pub_) force_pub_.publish(last_command_);
+    return;
+  }
   if (e.tick < next_tick_) {
     ++encoder_stale_;
     ROS_WARN_THROTTLE(1.0, "controller: encoder tick %llu after tick %llu: old or repeated, ignored (%llu so far)",
@@ -353,6 +370,7 @@ void ControllerRos::publish_outputs(const poi_motion::EncoderSample& e, double u
   cmd->force_n = u_n;
   cmd->camera_roi_m = ctl_.roi_request_m();
   if (force_pub_) force_pub_.publish(cmd);  // no job yet (~job goal): nothing to command
+  last_command_ = cmd;
 
   auto st = boost::make_shared<poi_motion::StateEstimate>();
   st->header.stamp = e.header.stamp;
@@ -460,6 +478,8 @@ void ControllerRos::publish_diagnostics(std::uint64_t k) {
   st.values.push_back(diag_kv("joint states refused", joint_states_refused_));
   st.values.push_back(diag_kv("encoder jumps", encoder_jumps_));
   st.values.push_back(diag_kv("measurements refused", measurements_rejected_));
+  st.values.push_back(diag_kv("encoder repeats answered", encoder_repeats_));
+  st.values.push_back(diag_kv("callback errors", callback_errors_.load()));
   st.values.push_back(diag_kv("encoder samples rejected", encoder_rejected_));
   const poi_motion::Supervisor& sup = ctl_.supervisor();
   st.values.push_back(diag_kv("supervisor state", poi_motion::to_string(sup.state())));

@@ -1,5 +1,7 @@
 #include "poi_motion_ros/evaluator_ros.hpp"
 
+#include "poi_motion_ros/callback_guard.hpp"
+
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -64,42 +66,48 @@ void EvaluatorRos::on_ready_poll(const ros::WallTimerEvent&) {
 }
 
 void EvaluatorRos::on_task(const poi_motion::ControllerTask::ConstPtr& m) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  Die d;
-  d.task = *m;
-  d.first = static_cast<std::int64_t>(m->tick);
-  d.ticks = std::llround(m->iteration_s / sc_.h_encoder_s);
-  if (!(d.ticks > 0) || m->die == 0) {
-    ROS_WARN_THROTTLE(1.0, "evaluator: controller/task for die %u with iteration %g s: not scored", m->die,
-                      m->iteration_s);
-    return;
-  }
-  pending_.push_back(d);
-  score_ready();
+  guard_callback("evaluator", "task", &callback_errors_, [&] {
+    std::lock_guard<std::mutex> lock(mutex_);
+    Die d;
+    d.task = *m;
+    d.first = static_cast<std::int64_t>(m->tick);
+    d.ticks = std::llround(m->iteration_s / sc_.h_encoder_s);
+    if (!(d.ticks > 0) || m->die == 0) {
+      ROS_WARN_THROTTLE(1.0, "evaluator: controller/task for die %u with iteration %g s: not scored", m->die,
+                        m->iteration_s);
+      return;
+    }
+    pending_.push_back(d);
+    score_ready();
+  });
 }
 
 void EvaluatorRos::on_estimate(const poi_motion::StateEstimate::ConstPtr& m) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  if (z_hat_.size() >= kMaxBuffered) {
-    z_hat_.erase(z_hat_.begin());
-    ++dropped_;
-  }
-  z_hat_[static_cast<std::int64_t>(m->tick)] = m->z_hat_m;
-  score_ready();
+  guard_callback("evaluator", "estimate", &callback_errors_, [&] {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (z_hat_.size() >= kMaxBuffered) {
+      z_hat_.erase(z_hat_.begin());
+      ++dropped_;
+    }
+    z_hat_[static_cast<std::int64_t>(m->tick)] = m->z_hat_m;
+    score_ready();
+  });
 }
 
 void EvaluatorRos::on_truth(const poi_motion::SimTruth::ConstPtr& m) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  if (truth_.size() >= kMaxBuffered) {
-    truth_.erase(truth_.begin());
-    ++dropped_;
-  }
-  truth_[static_cast<std::int64_t>(m->tick)] = m;
-  if (m->end_of_run && !end_seen_) {
-    end_seen_ = true;
-    grace_timer_ = nh_.createWallTimer(ros::WallDuration(1.0), &EvaluatorRos::on_grace, this, /*oneshot=*/true);
-  }
-  score_ready();
+  guard_callback("evaluator", "truth", &callback_errors_, [&] {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (truth_.size() >= kMaxBuffered) {
+      truth_.erase(truth_.begin());
+      ++dropped_;
+    }
+    truth_[static_cast<std::int64_t>(m->tick)] = m;
+    if (m->end_of_run && !end_seen_) {
+      end_seen_ = true;
+      grace_timer_ = nh_.createWallTimer(ros::WallDuration(1.0), &EvaluatorRos::on_grace, this, /*oneshot=*/true);
+    }
+    score_ready();
+  });
 }
 
 bool EvaluatorRos::true_position(std::int64_t k, std::uint32_t die, double* x) const {

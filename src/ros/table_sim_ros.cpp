@@ -1,5 +1,7 @@
 #include "poi_motion_ros/table_sim_ros.hpp"
 
+#include "poi_motion_ros/callback_guard.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -79,6 +81,7 @@ void TableSimOptions::validate(const std::string& ns) const {
   poi_motion::require_in_range(ns + "max_real_time_factor", max_real_time_factor, 0.0, 1e6);
   poi_motion::require(command_timeout_ticks >= 1 && command_timeout_ticks <= 1000000, ns + "command_timeout_ticks",
                       command_timeout_ticks, "must be an integer in [1, 1000000]");
+  poi_motion::require_in_range(ns + "command_wait_s", command_wait_s, 1e-3, 1e6);
   poi_motion::require(tf_every_n_ticks >= 1 && tf_every_n_ticks <= 1000000, ns + "tf_every_n_ticks",
                       tf_every_n_ticks, "must be an integer in [1, 1000000]");
   poi_motion::require(clock_every_n_ticks >= 1 && clock_every_n_ticks <= 1000000, ns + "clock_every_n_ticks",
@@ -100,6 +103,7 @@ TableSimOptions TableSimRos::read_options(const ros::NodeHandle& pnh) {
   o.recorder_close_timeout_s =
       optional_param(pnh, "recorder_close_timeout_s", o.recorder_close_timeout_s, "a number of seconds");
   o.command_timeout_ticks = optional_param(pnh, "command_timeout_ticks", o.command_timeout_ticks, "an integer");
+  o.command_wait_s = optional_param(pnh, "command_wait_s", o.command_wait_s, "a number of seconds");
   o.validate(pnh.getNamespace() + "/");
   return o;
 }
@@ -180,6 +184,11 @@ TableSimRos::TableSimRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh
   }
   ack_timer_ = nh_.createWallTimer(ros::WallDuration(opt_.ack_timeout_s), &TableSimRos::on_ack_timeout, this,
                                    /*oneshot=*/true, /*autostart=*/false);
+  // Lock-step: a command that never comes must not hang the run.
+  if (opt_.lockstep) {
+    command_watch_timer_ = nh_.createWallTimer(ros::WallDuration(std::min(0.5, opt_.command_wait_s / 2.0)),
+                                               &TableSimRos::on_command_watch, this);
+  }
   pace_timer_ = nh_.createWallTimer(ros::WallDuration(1e-3), &TableSimRos::on_pace_timer, this,
                                     /*oneshot=*/true, /*autostart=*/false);
   ROS_INFO("table_sim: %s, %s machine, seed %llu, %zu dies x %d ticks (h = %g ms), %s; waiting up to %g s for the "
@@ -201,6 +210,7 @@ TableSimRos::~TableSimRos() {
   recorder_closed_sub_.shutdown();
   vision_watch_sub_.shutdown();
   pace_timer_.stop();
+  command_watch_timer_.stop();
   ack_timer_.stop();
   start_timer_.stop();
   shutdown_timer_.stop();
@@ -238,13 +248,17 @@ TableSimStats TableSimRos::current_stats() const {
 // Callbacks: lock, call one member.
 
 void TableSimRos::on_command(const poi_motion::ForceCommand::ConstPtr& msg) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  handle_command(*msg);
+  guard_callback("table_sim", "command", &callback_errors_, [&] {
+    std::lock_guard<std::mutex> lock(mutex_);
+    handle_command(*msg);
+  });
 }
 
 void TableSimRos::on_ack(const std_msgs::UInt64::ConstPtr& msg) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  handle_ack(msg->data);
+  guard_callback("table_sim", "ack", &callback_errors_, [&] {
+    std::lock_guard<std::mutex> lock(mutex_);
+    handle_ack(msg->data);
+  });
 }
 
 void TableSimRos::on_ack_timeout(const ros::WallTimerEvent&) {
@@ -281,8 +295,41 @@ void TableSimRos::on_shutdown_timer(const ros::WallTimerEvent&) {
 }
 
 void TableSimRos::on_vision_measurement(const poi_motion::VisionMeasurement::ConstPtr&) {
+  guard_callback("table_sim", "vision_measurement", &callback_errors_, [&] {
+    std::lock_guard<std::mutex> lock(mutex_);
+    consecutive_late_ = 0;  // a vision node answers: frames are waited for again
+  });
+}
+
+void TableSimRos::on_command_watch(const ros::WallTimerEvent&) {
   std::lock_guard<std::mutex> lock(mutex_);
-  consecutive_late_ = 0;  // a vision node answers: frames are waited for again
+  if (!opt_.lockstep || lifecycle_->phase() != poi_motion::RunLifecycle::Phase::kRunning ||
+      schedule_->phase() != poi_motion::LockstepScheduler::Phase::kWaitingForCommand) {
+    return;
+  }
+  const double waited_s = (ros::WallTime::now() - encoder_out_wall_).toSec();
+  if (waited_s < opt_.command_wait_s) return;
+  ++stats_.command_timeouts;
+  if (!encoder_resent_) {
+    // The controller may have missed the sample (it was not listening yet):
+    // once more, the same sample.
+    encoder_resent_ = true;
+    ROS_WARN("table_sim: tick %lld: no command after %g s; the encoder sample again (%llu command timeouts so far)",
+             static_cast<long long>(k_), waited_s, static_cast<unsigned long long>(stats_.command_timeouts));
+    publish_encoder(tick_stamp(k_));
+    return;
+  }
+  // Lost for good: the drive applies 0 N for the tick and the run goes on
+  // (no longer the single-process one; said in /diagnostics).
+  ROS_ERROR("table_sim: tick %lld: still no command after %g s: 0 N and on (%llu command timeouts so far)",
+            static_cast<long long>(k_), waited_s, static_cast<unsigned long long>(stats_.command_timeouts));
+  if (schedule_->command(static_cast<std::uint64_t>(k_)) == poi_motion::LockstepScheduler::Command::kStale) return;
+  if (end_tick(0.0, false, 0)) {
+    finish();
+    return;
+  }
+  begin_tick(k_ + 1);
+  try_advance();
 }
 
 void TableSimRos::on_pace_timer(const ros::WallTimerEvent&) {
@@ -459,6 +506,8 @@ void TableSimRos::try_advance() {
       pace_timer_.start();
       return;
     case Advance::kPublishEncoder:
+      encoder_out_wall_ = ros::WallTime::now();
+      encoder_resent_ = false;
       publish_encoder(tick_stamp(k_));
       return;
   }
@@ -618,6 +667,8 @@ void TableSimRos::publish_diagnostics() {
   st.values.push_back(diag_kv("late measurements", counts.late_measurements));
   st.values.push_back(diag_kv("frames without vision", counts.frames_without_vision));
   st.values.push_back(diag_kv("probe frames", counts.probe_frames));
+  st.values.push_back(diag_kv("command timeouts", counts.command_timeouts));
+  st.values.push_back(diag_kv("callback errors", callback_errors_.load()));
   st.values.push_back(diag_kv("refused commands", counts.rejected_commands));
   st.values.push_back(diag_kv("watchdog ticks", counts.watchdog_ticks));
   st.values.push_back(diag_kv("amplifier clamps", counts.amplifier_clamps));
@@ -634,6 +685,7 @@ void TableSimRos::publish_diagnostics() {
   add(counts.watchdog_ticks, "ticks at 0 N by the watchdog (no fresh command)");
   add(counts.amplifier_clamps, "forces clamped by the amplifier");
   add(counts.bad_rois, "camera ROI requests refused");
+  add(counts.command_timeouts, "lock-step command timeouts (encoder resent, then 0 N)");
   st.level = msg.tellp() > 0 ? diagnostic_msgs::DiagnosticStatus::WARN : diagnostic_msgs::DiagnosticStatus::OK;
   st.message = msg.tellp() > 0 ? msg.str() : "every command on time";
   diagnostic_msgs::DiagnosticArray arr;

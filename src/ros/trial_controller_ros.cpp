@@ -1,5 +1,7 @@
 #include "poi_motion_ros/trial_controller_ros.hpp"
 
+#include "poi_motion_ros/callback_guard.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -100,36 +102,40 @@ void TrialControllerRos::publish_command(const std_msgs::Header& sample, std::ui
 }
 
 void TrialControllerRos::on_encoder(const poi_motion::EncoderSample::ConstPtr& msg) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  if (!running_) {
-    // Between trials (the update is running) or after the job: hold the last
-    // reference on the PID alone; the next trial begins at the next sample.
-    publish_command(msg->header, msg->tick, pid_.update(msg->position_m - ref_.r_m.back()));
+  guard_callback("trial_controller", "encoder", &callback_errors_, [&] {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!running_) {
+      // Between trials (the update is running) or after the job: hold the last
+      // reference on the PID alone; the next trial begins at the next sample.
+      publish_command(msg->header, msg->tick, pid_.update(msg->position_m - ref_.r_m.back()));
+      next_tick_ = msg->tick + 1;
+      return;
+    }
+    if (msg->tick != first_tick_ + next_k_) {
+      ++ignored_samples_;
+      ROS_WARN_THROTTLE(1.0, "trial_controller: ignored encoder tick %llu (expecting %llu, sample %zu of trial %u; "
+                        "%llu ignored so far)", static_cast<unsigned long long>(msg->tick),
+                        static_cast<unsigned long long>(first_tick_ + next_k_), next_k_, trial_,
+                        static_cast<unsigned long long>(ignored_samples_));
+      return;
+    }
+    const std::size_t k = next_k_++;
+    y_.push_back(msg->position_m);
+    publish_command(msg->header, msg->tick, pid_.update(msg->position_m - ref_.r_m[k]) + f_[k]);
     next_tick_ = msg->tick + 1;
-    return;
-  }
-  if (msg->tick != first_tick_ + next_k_) {
-    ++ignored_samples_;
-    ROS_WARN_THROTTLE(1.0, "trial_controller: ignored encoder tick %llu (expecting %llu, sample %zu of trial %u; "
-                      "%llu ignored so far)", static_cast<unsigned long long>(msg->tick),
-                      static_cast<unsigned long long>(first_tick_ + next_k_), next_k_, trial_,
-                      static_cast<unsigned long long>(ignored_samples_));
-    return;
-  }
-  const std::size_t k = next_k_++;
-  y_.push_back(msg->position_m);
-  publish_command(msg->header, msg->tick, pid_.update(msg->position_m - ref_.r_m[k]) + f_[k]);
-  next_tick_ = msg->tick + 1;
-  if (next_k_ == ref_.size() && acc_received_ == ref_.size()) publish_trial_data();
+    if (next_k_ == ref_.size() && acc_received_ == ref_.size()) publish_trial_data();
+  });
 }
 
 void TrialControllerRos::on_accelerometer(const poi_motion::AccelerometerSample::ConstPtr& msg) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  if (!running_ || msg->tick < first_tick_ || msg->tick >= first_tick_ + ref_.size()) return;
-  double& a = acc_[static_cast<std::size_t>(msg->tick - first_tick_)];
-  if (std::isnan(a)) ++acc_received_;
-  a = msg->acceleration_m_per_s2;
-  if (next_k_ == ref_.size() && acc_received_ == ref_.size()) publish_trial_data();
+  guard_callback("trial_controller", "accelerometer", &callback_errors_, [&] {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!running_ || msg->tick < first_tick_ || msg->tick >= first_tick_ + ref_.size()) return;
+    double& a = acc_[static_cast<std::size_t>(msg->tick - first_tick_)];
+    if (std::isnan(a)) ++acc_received_;
+    a = msg->acceleration_m_per_s2;
+    if (next_k_ == ref_.size() && acc_received_ == ref_.size()) publish_trial_data();
+  });
 }
 
 void TrialControllerRos::publish_trial_data() {
@@ -158,34 +164,36 @@ void TrialControllerRos::publish_trial_data() {
 }
 
 void TrialControllerRos::on_feedforward(const poi_motion::FeedforwardParams::ConstPtr& msg) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  if (learn_ && !running_ && msg->trial == trials_ && trial_ + 1 == trials_) {
-    ROS_INFO("trial_controller: theta for a trial %u after the job (not applied; the RBF-ILC node's report has it)",
-             msg->trial);
-    return;
-  }
-  if (!learn_ || running_ || msg->trial != trial_ + 1 || msg->trial >= trials_) {
-    ROS_WARN("trial_controller: ignored feedforward for trial %u (trial %u %s)", msg->trial, trial_,
-             running_ ? "running" : "done");
-    return;
-  }
-  poi_motion::FeedforwardParameters p;
-  p.theta = Eigen::Map<const Eigen::VectorXd>(msg->theta.data(), static_cast<Eigen::Index>(msg->theta.size()));
-  p.kv_n_s_per_m = msg->kv_n_s_per_m;
-  p.ka_kg = msg->ka_kg;
-  try {
-    // Refused, theta_j kept, when the update raised its cost or leaves the bounds.
-    const std::string why = poi_motion::refuse_feedforward_update(msg->cost_initial, msg->cost_final,
-                                                                  learner_->feedforward(p, ref_), max_feedforward_n_);
-    if (!why.empty()) throw poi_motion::ConfigError(why);
-    begin_trial(msg->trial, p);
-  } catch (const std::exception& e) {
-    ++updates_refused_;
-    // Never applied silently: keep theta_j and say why.
-    ROS_ERROR("trial_controller: feedforward for trial %u refused (%s); keeping theta of trial %u", msg->trial,
-              e.what(), trial_);
-    begin_trial(msg->trial, p_);
-  }
+  guard_callback("trial_controller", "feedforward", &callback_errors_, [&] {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (learn_ && !running_ && msg->trial == trials_ && trial_ + 1 == trials_) {
+      ROS_INFO("trial_controller: theta for a trial %u after the job (not applied; the RBF-ILC node's report has it)",
+               msg->trial);
+      return;
+    }
+    if (!learn_ || running_ || msg->trial != trial_ + 1 || msg->trial >= trials_) {
+      ROS_WARN("trial_controller: ignored feedforward for trial %u (trial %u %s)", msg->trial, trial_,
+               running_ ? "running" : "done");
+      return;
+    }
+    poi_motion::FeedforwardParameters p;
+    p.theta = Eigen::Map<const Eigen::VectorXd>(msg->theta.data(), static_cast<Eigen::Index>(msg->theta.size()));
+    p.kv_n_s_per_m = msg->kv_n_s_per_m;
+    p.ka_kg = msg->ka_kg;
+    try {
+      // Refused, theta_j kept, when the update raised its cost or leaves the bounds.
+      const std::string why = poi_motion::refuse_feedforward_update(msg->cost_initial, msg->cost_final,
+                                                                    learner_->feedforward(p, ref_), max_feedforward_n_);
+      if (!why.empty()) throw poi_motion::ConfigError(why);
+      begin_trial(msg->trial, p);
+    } catch (const std::exception& e) {
+      ++updates_refused_;
+      // Never applied silently: keep theta_j and say why.
+      ROS_ERROR("trial_controller: feedforward for trial %u refused (%s); keeping theta of trial %u", msg->trial,
+                e.what(), trial_);
+      begin_trial(msg->trial, p_);
+    }
+  });
 }
 
 }  // namespace poi_motion_ros

@@ -1,5 +1,7 @@
 #include "poi_motion_ros/vision_ros.hpp"
 
+#include "poi_motion_ros/callback_guard.hpp"
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -93,49 +95,51 @@ void VisionRos::on_advertise_poll(const ros::WallTimerEvent&) {
 }
 
 void VisionRos::on_image(const sensor_msgs::ImageConstPtr& image, const sensor_msgs::CameraInfoConstPtr& info) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  const auto t0 = std::chrono::steady_clock::now();
-  poi_motion::DieMeasurement m;  // kNoDie by default; kBadImage below if the image cannot be read
-  // Where the image lies on the sensor: roi.width 0 means the whole sensor.
-  const bool whole = info->roi.width == 0;
-  const double roi_x = whole ? 0.0 : static_cast<double>(info->roi.x_offset);
-  const double roi_w = whole ? static_cast<double>(info->width) : static_cast<double>(info->roi.width);
-  const bool info_fits = info->width > 0 && (whole || (info->roi.x_offset + info->roi.width <= info->width &&
-                                                        info->roi.width == image->width));
-  try {
-    if (!info_fits) throw cv_bridge::Exception("camera_info does not describe this image");
-    // Shares the message's buffer when it is mono8 already (the simulator's).
-    const cv_bridge::CvImageConstPtr cv = cv_bridge::toCvShare(image, sensor_msgs::image_encodings::MONO8);
-    m = localizer_.locate(cv->image);
-  } catch (const cv_bridge::Exception& e) {
-    if (!info_fits) ++bad_info_;
-    ROS_WARN_THROTTLE(1.0, "vision: image of t = %.6f s (encoding '%s', %ux%u, sensor %u px, roi %u+%u) unusable: %s",
-                      image->header.stamp.toSec(), image->encoding.c_str(), image->width, image->height, info->width,
-                      info->roi.x_offset, info->roi.width, e.what());
-    m = poi_motion::DieMeasurement{};
-    m.status = DieStatus::kBadImage;
-  }
-  const double processing_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  guard_callback("vision", "image", &callback_errors_, [&] {
+    std::lock_guard<std::mutex> lock(mutex_);
+    const auto t0 = std::chrono::steady_clock::now();
+    poi_motion::DieMeasurement m;  // kNoDie by default; kBadImage below if the image cannot be read
+    // Where the image lies on the sensor: roi.width 0 means the whole sensor.
+    const bool whole = info->roi.width == 0;
+    const double roi_x = whole ? 0.0 : static_cast<double>(info->roi.x_offset);
+    const double roi_w = whole ? static_cast<double>(info->width) : static_cast<double>(info->roi.width);
+    const bool info_fits = info->width > 0 && (whole || (info->roi.x_offset + info->roi.width <= info->width &&
+                                                          info->roi.width == image->width));
+    try {
+      if (!info_fits) throw cv_bridge::Exception("camera_info does not describe this image");
+      // Shares the message's buffer when it is mono8 already (the simulator's).
+      const cv_bridge::CvImageConstPtr cv = cv_bridge::toCvShare(image, sensor_msgs::image_encodings::MONO8);
+      m = localizer_.locate(cv->image);
+    } catch (const cv_bridge::Exception& e) {
+      if (!info_fits) ++bad_info_;
+      ROS_WARN_THROTTLE(1.0, "vision: image of t = %.6f s (encoding '%s', %ux%u, sensor %u px, roi %u+%u) unusable: %s",
+                        image->header.stamp.toSec(), image->encoding.c_str(), image->width, image->height, info->width,
+                        info->roi.x_offset, info->roi.width, e.what());
+      m = poi_motion::DieMeasurement{};
+      m.status = DieStatus::kBadImage;
+    }
+    const double processing_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
-  auto out = boost::make_shared<Msg>();
-  out->header.stamp = image->header.stamp;
-  out->header.frame_id = info->header.frame_id.empty() ? image->header.frame_id : info->header.frame_id;
-  // From the optical axis (the sensor's centre): the ROI centre's pixel
-  // offset, whole pixels, then the die within the ROI.
-  const double roi_center_px = roi_x + std::floor(0.5 * roi_w) - std::floor(0.5 * static_cast<double>(info->width));
-  out->x_m = roi_center_px * pixel_m_ + m.x_m;
-  out->sigma_m = sigma_m_;
-  out->status = static_cast<std::uint8_t>(m.status);
-  out->confidence = m.confidence;
-  deliver(out);
+    auto out = boost::make_shared<Msg>();
+    out->header.stamp = image->header.stamp;
+    out->header.frame_id = info->header.frame_id.empty() ? image->header.frame_id : info->header.frame_id;
+    // From the optical axis (the sensor's centre): the ROI centre's pixel
+    // offset, whole pixels, then the die within the ROI.
+    const double roi_center_px = roi_x + std::floor(0.5 * roi_w) - std::floor(0.5 * static_cast<double>(info->width));
+    out->x_m = roi_center_px * pixel_m_ + m.x_m;
+    out->sigma_m = sigma_m_;
+    out->status = static_cast<std::uint8_t>(m.status);
+    out->confidence = m.confidence;
+    deliver(out);
 
-  ++processed_;
-  ++status_counts_[static_cast<std::size_t>(m.status) < kStatusCount ? static_cast<std::size_t>(m.status) : 0];
-  if (diagnostics_every_frames_ > 0) {
-    if (m.status == DieStatus::kFound) ++window_found_;
-    latency_s_.push_back(processing_s);
-    if (latency_s_.size() >= static_cast<std::size_t>(diagnostics_every_frames_)) publish_diagnostics();
-  }
+    ++processed_;
+    ++status_counts_[static_cast<std::size_t>(m.status) < kStatusCount ? static_cast<std::size_t>(m.status) : 0];
+    if (diagnostics_every_frames_ > 0) {
+      if (m.status == DieStatus::kFound) ++window_found_;
+      latency_s_.push_back(processing_s);
+      if (latency_s_.size() >= static_cast<std::size_t>(diagnostics_every_frames_)) publish_diagnostics();
+    }
+  });
 }
 
 void VisionRos::deliver(const poi_motion::VisionMeasurement::Ptr& out) {
@@ -161,20 +165,22 @@ void VisionRos::deliver(const poi_motion::VisionMeasurement::Ptr& out) {
 }
 
 void VisionRos::on_release(const std_msgs::TimeConstPtr& msg) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  const auto it = finished_.find(msg->data);
-  if (it != finished_.end()) {
-    measurement_pub_.publish(it->second);
-    finished_.erase(it);
-    return;
-  }
-  // Not done yet (its image may still be on the way), or a frame from before
-  // this node started: remembered for a while, counted if it never comes.
-  if (released_early_.size() >= kMaxWaiting) {
-    ++releases_unknown_;
-    released_early_.erase(released_early_.begin());
-  }
-  released_early_[msg->data] = true;
+  guard_callback("vision", "release", &callback_errors_, [&] {
+    std::lock_guard<std::mutex> lock(mutex_);
+    const auto it = finished_.find(msg->data);
+    if (it != finished_.end()) {
+      measurement_pub_.publish(it->second);
+      finished_.erase(it);
+      return;
+    }
+    // Not done yet (its image may still be on the way), or a frame from before
+    // this node started: remembered for a while, counted if it never comes.
+    if (released_early_.size() >= kMaxWaiting) {
+      ++releases_unknown_;
+      released_early_.erase(released_early_.begin());
+    }
+    released_early_[msg->data] = true;
+  });
 }
 
 void VisionRos::publish_diagnostics() {

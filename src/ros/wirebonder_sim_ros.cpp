@@ -1,5 +1,7 @@
 #include "poi_motion_ros/wirebonder_sim_ros.hpp"
 
+#include "poi_motion_ros/callback_guard.hpp"
+
 #include <cmath>
 
 #include <boost/make_shared.hpp>
@@ -158,29 +160,31 @@ void WirebonderSimRos::on_start_poll(const ros::WallTimerEvent&) {
 }
 
 void WirebonderSimRos::on_task(const poi_motion::LearningTask::ConstPtr& msg) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  if (in_trial_ && msg->trial == task_.trial && msg->tick == task_.tick) return;  // a repeat of the one running
-  // Refused (and counted) unless it is a trial this machine can begin next.
-  std::string why;
-  if (msg->samples < 1 || msg->samples > kMaxSamples) {
-    why = "samples = " + std::to_string(msg->samples) + " (accepted: [1, " + std::to_string(kMaxSamples) + "])";
-  } else if (msg->trials < 1 || msg->trial >= msg->trials) {
-    why = "trial = " + std::to_string(msg->trial) + " of trials = " + std::to_string(msg->trials) +
-          " (accepted: trial < trials)";
-  } else if (msg->tick != next_tick_ && !in_trial_) {
-    why = "tick = " + std::to_string(msg->tick) + " (the machine's next tick is " + std::to_string(next_tick_) + ")";
-  }
-  if (in_trial_ && why.empty()) {
-    why = "trial " + std::to_string(task_.trial) + " is still running";
-  }
-  if (!why.empty()) {
-    ++stats_.refused_tasks;
-    ROS_ERROR("wirebonder_sim: controller/trial refused: %s", why.c_str());
-    return;
-  }
-  task_ = *msg;
-  have_task_ = true;
-  try_start_trial();
+  guard_callback("wirebonder_sim", "task", &callback_errors_, [&] {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (in_trial_ && msg->trial == task_.trial && msg->tick == task_.tick) return;  // a repeat of the one running
+    // Refused (and counted) unless it is a trial this machine can begin next.
+    std::string why;
+    if (msg->samples < 1 || msg->samples > kMaxSamples) {
+      why = "samples = " + std::to_string(msg->samples) + " (accepted: [1, " + std::to_string(kMaxSamples) + "])";
+    } else if (msg->trials < 1 || msg->trial >= msg->trials) {
+      why = "trial = " + std::to_string(msg->trial) + " of trials = " + std::to_string(msg->trials) +
+            " (accepted: trial < trials)";
+    } else if (msg->tick != next_tick_ && !in_trial_) {
+      why = "tick = " + std::to_string(msg->tick) + " (the machine's next tick is " + std::to_string(next_tick_) + ")";
+    }
+    if (in_trial_ && why.empty()) {
+      why = "trial " + std::to_string(task_.trial) + " is still running";
+    }
+    if (!why.empty()) {
+      ++stats_.refused_tasks;
+      ROS_ERROR("wirebonder_sim: controller/trial refused: %s", why.c_str());
+      return;
+    }
+    task_ = *msg;
+    have_task_ = true;
+    try_start_trial();
+  });
 }
 
 void WirebonderSimRos::try_start_trial() {
@@ -225,32 +229,34 @@ void WirebonderSimRos::publish_sensors() {
 }
 
 void WirebonderSimRos::on_command(const poi_motion::ForceCommand::ConstPtr& msg) {
-  using Command = poi_motion::LockstepScheduler::Command;
-  std::lock_guard<std::mutex> lock(mutex_);
-  const Command c = in_trial_ ? schedule_->command(msg->tick) : Command::kStale;
-  if (c == Command::kStale) {
-    ++stats_.stale_commands;
-    if (due(&last_warning_)) {
-      ROS_WARN("wirebonder_sim: ignored a command for tick %llu (tick in flight: %lld%s; %llu stale so far)",
-               static_cast<unsigned long long>(msg->tick), static_cast<long long>(k_),
-               in_trial_ ? "" : ", between trials", static_cast<unsigned long long>(stats_.stale_commands));
+  guard_callback("wirebonder_sim", "command", &callback_errors_, [&] {
+    using Command = poi_motion::LockstepScheduler::Command;
+    std::lock_guard<std::mutex> lock(mutex_);
+    const Command c = in_trial_ ? schedule_->command(msg->tick) : Command::kStale;
+    if (c == Command::kStale) {
+      ++stats_.stale_commands;
+      if (due(&last_warning_)) {
+        ROS_WARN("wirebonder_sim: ignored a command for tick %llu (tick in flight: %lld%s; %llu stale so far)",
+                 static_cast<unsigned long long>(msg->tick), static_cast<long long>(k_),
+                 in_trial_ ? "" : ", between trials", static_cast<unsigned long long>(stats_.stale_commands));
+      }
+      return;
     }
-    return;
-  }
-  double u = msg->force_n;
-  if (!std::isfinite(u)) {
-    ++stats_.bad_commands;
-    if (due(&last_warning_)) ROS_ERROR("wirebonder_sim: tick %lld: non-finite force; applying 0 N", static_cast<long long>(k_));
-    u = 0.0;
-  }
-  machine_->apply(u);
-  ++stats_.ticks_done;
-  if (c == Command::kLastTick) {
-    end_trial();
-    return;
-  }
-  schedule_->begin_tick(++k_);
-  if (schedule_->advance(wall_now_s()) == poi_motion::LockstepScheduler::Advance::kPublishEncoder) publish_sensors();
+    double u = msg->force_n;
+    if (!std::isfinite(u)) {
+      ++stats_.bad_commands;
+      if (due(&last_warning_)) ROS_ERROR("wirebonder_sim: tick %lld: non-finite force; applying 0 N", static_cast<long long>(k_));
+      u = 0.0;
+    }
+    machine_->apply(u);
+    ++stats_.ticks_done;
+    if (c == Command::kLastTick) {
+      end_trial();
+      return;
+    }
+    schedule_->begin_tick(++k_);
+    if (schedule_->advance(wall_now_s()) == poi_motion::LockstepScheduler::Advance::kPublishEncoder) publish_sensors();
+  });
 }
 
 void WirebonderSimRos::end_trial() {
