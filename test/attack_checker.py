@@ -147,7 +147,7 @@ class Attack(unittest.TestCase):
         print("supervisor: %s (%g, limit %g), safe stop %s" % (fault.reason, fault.value, fault.limit,
                                                                 fault.safe_stop))
         self.assertIn("sequence jump", fault.reason)
-        self.assertEqual(fault.safe_stop, "hold")  # the configured mode; a jump ramps (the encoder is the fault)
+        self.assertEqual(fault.safe_stop, "hold")  # a jump holds on the genuine samples that go on
         ctl, sim = diag.get("poi_motion controller", {}), diag.get("poi_motion table_sim", {})
         print("controller diagnostics: " + ", ".join("%s=%s" % kv for kv in sorted(ctl.items())))
         print("table_sim diagnostics: " + ", ".join("%s=%s" % kv for kv in sorted(sim.items())))
@@ -171,7 +171,9 @@ class Attack(unittest.TestCase):
         self.assertTrue(at_fault, "no truth after the fault")
         drift = max(abs(x - at_fault[0]) for x in at_fault)
         print("table between the fault and the reset: %d ticks, max drift %.1f um" % (len(at_fault), drift * 1e6))
-        self.assertLess(drift, 2e-3)
+        # The hold stops a 40 mm/s move within v^2 / 2a = 16 um plus the PD's overshoot
+        # (a ramp to 0 N let the table coast 3.6 mm here).
+        self.assertLess(drift, 0.2e-3)
         # Every node is still there.
         import rosnode
         nodes = rosnode.get_node_names()

@@ -64,7 +64,7 @@ struct FaultCase {
   const char* name;
   void (*spoil)(SupervisorInput*);
   SupervisorReason reason;
-  bool ramps;  //!< the encoder is the fault: the safe stop ramps
+  bool ramps;  //!< the safe stop ramps (else it holds where the table last was inside the window)
 };
 
 class EachFault : public ::testing::TestWithParam<FaultCase> {};
@@ -101,19 +101,29 @@ TEST_P(EachFault, LatchesWithItsReasonAndStopsSafely) {
     }
     EXPECT_EQ(last, 0.0);
     EXPECT_EQ(s.state(), SupervisorState::kStopped);
+  } else {
+    // The hold, within the force limit; after a garbage sample it holds where
+    // the table last was (1 mm, the quiet samples' place): no force at all.
+    for (int i = 0; i < 20; ++i) {
+      const double v = s.step(quiet(k++));
+      EXPECT_LE(std::fabs(v), s.params().force_max_n) << c.name;
+      if (std::string(c.name) == "encoder 1e300" || std::string(c.name) == "travel") {
+        EXPECT_LT(std::fabs(v), 1e-6) << c.name << ": holds at the last sample inside the window";
+      }
+    }
   }
 }
 
 INSTANTIATE_TEST_SUITE_P(
     Supervisor, EachFault,
     ::testing::Values(
-        FaultCase{"travel", [](SupervisorInput* in) { in->encoder_m = 0.5; }, SupervisorReason::kTravelLimit, true},
+        FaultCase{"travel", [](SupervisorInput* in) { in->encoder_m = 0.5; }, SupervisorReason::kTravelLimit, false},
         FaultCase{"encoder 1e300", [](SupervisorInput* in) { in->encoder_m = 1e300; }, SupervisorReason::kTravelLimit,
-                  true},
-        FaultCase{"tick +1000", [](SupervisorInput* in) { in->tick += 1000; }, SupervisorReason::kEncoderJump, true},
+                  false},
+        FaultCase{"tick +1000", [](SupervisorInput* in) { in->tick += 1000; }, SupervisorReason::kEncoderJump, false},
         FaultCase{"tick 2^63", [](SupervisorInput* in) { in->tick = 1ULL << 63; }, SupervisorReason::kEncoderJump,
-                  true},
-        FaultCase{"tick backwards", [](SupervisorInput* in) { in->tick -= 50; }, SupervisorReason::kEncoderJump, true},
+                  false},
+        FaultCase{"tick backwards", [](SupervisorInput* in) { in->tick -= 50; }, SupervisorReason::kEncoderJump, false},
         FaultCase{"velocity", [](SupervisorInput* in) { in->velocity_m_per_s = 2.0; },
                   SupervisorReason::kVelocityLimit, false},
         FaultCase{"following error", [](SupervisorInput* in) { in->r_m += 1e-3; }, SupervisorReason::kFollowingError,

@@ -106,8 +106,8 @@ double Supervisor::safe_stop(const SupervisorInput& in) {
     const double left = 1.0 - static_cast<double>(stop_ticks_) * h_s_ / p_.ramp_time_s;
     u = left > 0.0 ? ramp_from_n_ * left : 0.0;
     complete = left <= 0.0;
-  } else if (!std::isfinite(in.encoder_m)) {
-    u = last_u_;  // a missing sample: the hold keeps its force for the tick
+  } else if (!(in.encoder_m >= p_.travel_min_m && in.encoder_m <= p_.travel_max_m)) {
+    u = last_u_;  // a missing or garbage sample: the hold keeps its force for the tick
   } else {
     u = std::clamp(hold_.update(in.encoder_m - hold_at_m_), -p_.force_max_n, p_.force_max_n);
     if (!std::isfinite(u)) u = 0.0;
@@ -126,8 +126,10 @@ double Supervisor::step(const SupervisorInput& in) {
     return in.u_n;
   }
   ++ticks_;
-  if (std::isfinite(in.encoder_m) && (state_ == SupervisorState::kOk || state_ == SupervisorState::kDegraded)) {
-    prev_encoder_m_ = in.encoder_m;  // where a fault reported between ticks holds
+  if (in.encoder_m >= p_.travel_min_m && in.encoder_m <= p_.travel_max_m &&
+      (state_ == SupervisorState::kOk || state_ == SupervisorState::kDegraded)) {
+    last_good_encoder_m_ = in.encoder_m;  // where a fault holds
+    have_good_encoder_ = true;
   }
   SupervisorReason f = SupervisorReason::kNone;
   double fv = 0.0, fl = 0.0;
@@ -246,11 +248,12 @@ void Supervisor::latch(SupervisorReason f, double value, double limit, double en
   // Latch the fault and begin the safe stop.
   ++counts_[static_cast<std::size_t>(f)];
   iteration_clean_ = false;
-  const bool encoder_fault = f == SupervisorReason::kEncoderLost || f == SupervisorReason::kEncoderJump ||
-                             f == SupervisorReason::kTravelLimit;
-  ramp_ = encoder_fault || p_.safe_stop == SafeStopMode::kRamp || !std::isfinite(encoder_m);
-  hold_at_m_ = encoder_m;
-  prev_encoder_m_ = encoder_m;
+  // Hold where the table last was inside the window (a garbage sample is
+  // not a place to hold); ramp only when there is no encoder to hold on.
+  ramp_ = f == SupervisorReason::kEncoderLost || p_.safe_stop == SafeStopMode::kRamp || !have_good_encoder_;
+  (void)encoder_m;
+  hold_at_m_ = last_good_encoder_m_;
+  prev_encoder_m_ = last_good_encoder_m_;
   still_ticks_ = 0;
   ramp_from_n_ = std::isfinite(last_u_) ? last_u_ : 0.0;
   stop_ticks_ = 0;
@@ -264,7 +267,7 @@ void Supervisor::latch(SupervisorReason f, double value, double limit, double en
 void Supervisor::external_fault(SupervisorReason r, double value, double limit) {
   if (!p_.enabled || !is_fault(r)) return;
   if (state_ != SupervisorState::kOk && state_ != SupervisorState::kDegraded) return;
-  latch(r, value, limit, prev_encoder_m_);
+  latch(r, value, limit, last_good_encoder_m_);
 }
 
 bool Supervisor::reset() {

@@ -17,14 +17,17 @@
 //             condition holds any more.
 //
 // The safe stop (SafeStopMode):
-//   hold   hold the table where it was at the fault, on the encoder alone
-//          (the machine's PID gains, reference frozen, force within the
-//          limit).  The default: a die bonder's table is an air-bearing
-//          stage that coasts on zero force, so holding is what stops it, and
-//          the encoder is the sensor the fault left trusted.
+//   hold   hold the table where it last was inside the travel window, on the
+//          encoder alone (the machine's PID gains, reference frozen, force
+//          within the limit; a missing or out-of-window sample keeps the
+//          previous force).  The default, for every fault with an encoder
+//          left to hold on (a sequence jump and the travel limit included):
+//          a die bonder's table is an air-bearing stage that coasts on zero
+//          force (4 mm from 40 mm/s with this plant), so holding is what
+//          stops it.
 //   ramp   ramp the force linearly to zero over ramp_time_s.  Used when the
-//          encoder itself is the fault (lost, sequence jump, travel
-//          limit): there is nothing trustworthy to hold on.
+//          encoder is lost (no finite sample for max_encoder_gap_ticks), or
+//          when configured: there is nothing to hold on.
 //
 // Real-time safe: step() does no allocation, lock or I/O; events are
 // recorded in a fixed ring.
@@ -182,6 +185,8 @@ class Supervisor {
   double ramp_from_n_ = 0.0;     //!< force at the fault
   std::uint64_t stop_ticks_ = 0; //!< ticks since the fault
   double prev_encoder_m_ = 0.0;  //!< the hold's last encoder sample
+  double last_good_encoder_m_ = 0.0;  //!< the last sample inside the travel window (running)
+  bool have_good_encoder_ = false;
   std::uint64_t still_ticks_ = 0;  //!< consecutive hold ticks below stop_velocity
   std::uint64_t missing_run_ = 0;  //!< consecutive ticks without a finite encoder sample
   double last_u_ = 0.0;
