@@ -6,8 +6,9 @@ seed: 1
 simulation: {machine: synthetic}
 dies: {offsets_um: [20, 15, 10, 5, 0, 5, 10, 15]}
 # The checker stalls the controller for 40 ms in a move; the drive's watchdog
-# drops the force to 0 N after 1 ms and the table coasts.  This test is about
-# the simulator's accounting, so the supervisor's following-error windows are
-# opened wide enough for the run to go on (the fault itself is tested in
-# test_supervisor and test_supervised_loop).
-supervisor: {following_error_max_um: 100000, encoder_following_error_max_um: 100000, velocity_max_mm_per_s: 10000}
+# drops the force to 0 N after 1 ms and the table coasts, and on a loaded
+# machine later commands are late too.  This test is about the simulator's
+# accounting of commands, so the supervisor (which would rightly stop such a
+# run: a fault, the job waiting) is off; its faults are tested in
+# test_supervisor, test_supervised_loop and attack.test.
+supervisor: {enabled: false}
