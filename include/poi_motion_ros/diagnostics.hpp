@@ -4,6 +4,7 @@
 #pragma once
 
 #include <diagnostic_msgs/KeyValue.h>
+#include <ros/time.h>
 
 #include <cstdio>
 #include <string>
@@ -36,6 +37,16 @@ inline diagnostic_msgs::KeyValue diag_kv(const std::string& key, bool value) {
 template <class T, std::enable_if_t<std::is_integral_v<T> && !std::is_same_v<T, bool>, int> = 0>
 diagnostic_msgs::KeyValue diag_kv(const std::string& key, T value) {
   return diag_kv(key, std::to_string(value));
+}
+
+//! Wall-time log throttle: true (and restarts) when every_s have passed since
+//! *last.  The simulators log with it: ROS_*_THROTTLE runs on the simulated
+//! clock, which stands still while they wait.
+inline bool due(ros::WallTime* last, double every_s = 2.0) {
+  const ros::WallTime now = ros::WallTime::now();
+  if ((now - *last).toSec() < every_s) return false;
+  *last = now;
+  return true;
 }
 
 }  // namespace poi_motion_ros

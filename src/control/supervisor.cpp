@@ -201,7 +201,7 @@ double Supervisor::step(const SupervisorInput& in) {
   if (in.frame_fused) last_frame_s_ = static_cast<double>(ticks_) * h_s_;
 
   if (running && f != SupervisorReason::kNone) {
-    latch(f, fv, fl, in.encoder_m);
+    latch(f, fv, fl);
   } else if (running) {
     SupervisorReason d = SupervisorReason::kNone;
     double dv = 0.0, dl = 0.0;
@@ -244,14 +244,13 @@ double Supervisor::step(const SupervisorInput& in) {
   return u;
 }
 
-void Supervisor::latch(SupervisorReason f, double value, double limit, double encoder_m) {
+void Supervisor::latch(SupervisorReason f, double value, double limit) {
   // Latch the fault and begin the safe stop.
   ++counts_[static_cast<std::size_t>(f)];
   iteration_clean_ = false;
   // Hold where the table last was inside the window (a garbage sample is
   // not a place to hold); ramp only when there is no encoder to hold on.
   ramp_ = f == SupervisorReason::kEncoderLost || p_.safe_stop == SafeStopMode::kRamp || !have_good_encoder_;
-  (void)encoder_m;
   hold_at_m_ = last_good_encoder_m_;
   prev_encoder_m_ = last_good_encoder_m_;
   still_ticks_ = 0;
@@ -267,7 +266,7 @@ void Supervisor::latch(SupervisorReason f, double value, double limit, double en
 void Supervisor::external_fault(SupervisorReason r, double value, double limit) {
   if (!p_.enabled || !is_fault(r)) return;
   if (state_ != SupervisorState::kOk && state_ != SupervisorState::kDegraded) return;
-  latch(r, value, limit, last_good_encoder_m_);
+  latch(r, value, limit);
 }
 
 bool Supervisor::reset() {

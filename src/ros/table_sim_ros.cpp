@@ -37,7 +37,6 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr std::size_t kQueue = 1000;        // nothing is dropped at 8 kHz in lock-step
 constexpr double kStartPollS = 0.01;        // peer check while waiting for tick 0
 constexpr double kShutdownGraceS = 0.5;     // lets the last messages leave before shutdown
-constexpr double kWarnEveryS = 2.0;         // wall-time log throttle (the sim clock may stand still)
 // The camera's sensor, of which the ROI is a window (CameraInfo.roi): its
 // optical axis, the sensor's centre, is the "camera" frame's origin, at world
 // x = kCameraX (its pose, on /tf_static).
@@ -59,14 +58,6 @@ geometry_msgs::TransformStamped transform_x(const ros::Time& stamp, const char* 
   return t;
 }
 
-//! Wall-time log throttle: true (and restarts) when kWarnEveryS have passed.
-//! (ROS_*_THROTTLE runs on the simulated clock, which stands still while we wait.)
-bool due(ros::WallTime* last) {
-  const ros::WallTime now = ros::WallTime::now();
-  if ((now - *last).toSec() < kWarnEveryS) return false;
-  *last = now;
-  return true;
-}
 
 
 }  // namespace

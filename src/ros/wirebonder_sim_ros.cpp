@@ -21,18 +21,10 @@ namespace {
 constexpr std::size_t kQueue = 1000;
 constexpr double kStartPollS = 0.01;
 constexpr double kShutdownGraceS = 0.5;
-constexpr double kWarnEveryS = 2.0;
 // The longest trial the simulator takes (ticks): 10^7 at 8 kHz is 21 min.
 constexpr std::uint64_t kMaxSamples = 10000000;
 
 double wall_now_s() { return ros::WallTime::now().toSec(); }
-
-bool due(ros::WallTime* last) {
-  const ros::WallTime now = ros::WallTime::now();
-  if ((now - *last).toSec() < kWarnEveryS) return false;
-  *last = now;
-  return true;
-}
 }  // namespace
 
 WirebonderSimRos::WirebonderSimRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {

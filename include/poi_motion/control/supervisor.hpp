@@ -171,7 +171,8 @@ class Supervisor {
 
  private:
   void transition(SupervisorState to, SupervisorReason why, double value, double limit);
-  void latch(SupervisorReason f, double value, double limit, double encoder_m);
+  //! Latches fault f and begins the safe stop, held at last_good_encoder_m_.
+  void latch(SupervisorReason f, double value, double limit);
   double safe_stop(const SupervisorInput& in);
 
   SupervisorParams p_;
