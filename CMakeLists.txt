@@ -82,6 +82,7 @@ add_library(poi_motion_sim
   src/experiment/series.cpp
   src/experiment/simulated_machine.cpp
   src/experiment/flexible_trial.cpp
+  src/experiment/slip_study.cpp
   src/io/mat_file.cpp
 )
 add_library(poi_motion::sim ALIAS poi_motion_sim)
@@ -138,11 +139,16 @@ target_compile_options(poi_run PRIVATE ${POI_MOTION_WARNINGS})
 # Executables live in lib/poi_motion, the core library in lib: runnable
 # without sourcing the workspace.
 set_target_properties(poi_run PROPERTIES INSTALL_RPATH "$ORIGIN/..")
+# The slip detector's Monte Carlo study (issue 12).
+add_executable(poi_slip_study src/apps/poi_slip_study.cpp)
+target_link_libraries(poi_slip_study PRIVATE poi_motion::sim)
+target_compile_options(poi_slip_study PRIVATE ${POI_MOTION_WARNINGS})
+set_target_properties(poi_slip_study PROPERTIES INSTALL_RPATH "$ORIGIN/..")
 
 install(TARGETS poi_motion_core poi_motion_sim
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION})
-install(TARGETS poi_run RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+install(TARGETS poi_run poi_slip_study RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 install(DIRECTORY include/poi_motion/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
 install(DIRECTORY config/ DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION}/config)
 
@@ -171,6 +177,7 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
   poi_add_gtest(test_basis_ilc test/test_basis_ilc.cpp)
   poi_add_gtest(test_scenario test/test_scenario.cpp)
   poi_add_gtest(test_closed_loop test/test_closed_loop.cpp)
+  poi_add_gtest(test_slip_study test/test_slip_study.cpp)
   poi_add_gtest(test_tick_allocations test/test_tick_allocations.cpp)
   poi_add_gtest(test_ode_table test/test_ode_table.cpp)
   poi_add_gtest(test_camera test/test_camera.cpp)

@@ -78,9 +78,10 @@ estimator:
   bias_random_walk_um_per_sqrt_s: 0
   slip_detection: true        # CUSUM on the vision innovations
   cusum_drift: 0.5
-  cusum_threshold: 8
+  cusum_threshold: 9          # 1000 seeds, 5 % outliers: 0.3 % of runs raise a false alarm (poi_slip_study)
   cusum_clip: 3
   slip_reopen_sigma_um: 10
+  slip_max_um: 50             # an innovation beyond this is another die, no slip
 
 controller:
   # PID of eq. 20 on e = z_hat - r: about 200 Hz crossover on the 4 kg mass

@@ -148,15 +148,17 @@ TEST(ClosedLoop, FollowsADieThatSlips) {
 // GIVEN the four shipped scenarios and 200 seeds each, no die slipping WHEN
 // the loop runs THEN the CUSUM slip detector raises no more alarms than its
 // design allows: an independent oracle runs the same two-sided CUSUM
-// (allowance 0.5, threshold 8, clip 3, restarted at every die) on white
+// (the scenarios' allowance, threshold and clip, restarted at every die) on white
 // N(0, 1) innovations, as a consistent filter's normalised innovations are,
 // over as many frames per die as the loop fuses; the loop's alarm count must
-// stay under the Poisson 99.9 % quantile of the oracle's expectation.  (Seen:
-// 2 alarms in 4000 dies, all at h_vision = 1 ms; the oracle expects 7.5, 3.8e-3
-// per 50-frame die and none in 6 frames.)  An over-confident filter (innovation
+// stay under the Poisson 99.9 % quantile of the oracle's expectation.  (Seen
+// at threshold 9: 2 alarms in 4000 dies, both at h_vision = 1 ms; the oracle
+// expects 2.5, 1.3e-3 per 50-frame die and none in 6 frames.)  An over-confident filter (innovation
 // sigma too small) alarms far more often.
 TEST(ClosedLoop, SlipDetectorIsSilentOnDiesThatDoNotSlip) {
-  auto oracle_alarms_per_die = [](int frames, std::uint64_t seed) {
+  const EstimatorParams ep = load_scenario(kConfig + "scenario1_hv1.yaml").estimator;
+  const double kappa = ep.cusum_drift, h = ep.cusum_threshold, clip = ep.cusum_clip;
+  auto oracle_alarms_per_die = [&](int frames, std::uint64_t seed) {
     std::mt19937_64 rng(seed);
     std::normal_distribution<double> g(0.0, 1.0);
     const int dies = 200000;
@@ -164,10 +166,10 @@ TEST(ClosedLoop, SlipDetectorIsSilentOnDiesThatDoNotSlip) {
     for (int d = 0; d < dies; ++d) {
       double pos = 0.0, neg = 0.0;
       for (int k = 0; k < frames; ++k) {
-        const double n = std::clamp(g(rng), -3.0, 3.0);
-        pos = std::max(0.0, pos + n - 0.5);
-        neg = std::max(0.0, neg - n - 0.5);
-        if (pos > 8.0 || neg > 8.0) {
+        const double n = std::clamp(g(rng), -clip, clip);
+        pos = std::max(0.0, pos + n - kappa);
+        neg = std::max(0.0, neg - n - kappa);
+        if (pos > h || neg > h) {
           ++alarms;
           pos = neg = 0.0;
         }
@@ -180,6 +182,8 @@ TEST(ClosedLoop, SlipDetectorIsSilentOnDiesThatDoNotSlip) {
   for (const char* cfg : {"scenario1_hv1", "scenario1_hv8", "scenario2_hv1", "scenario2_hv8"}) {
     const Scenario sc = load_scenario(kConfig + cfg + ".yaml");
     ASSERT_TRUE(sc.slips.empty()) << cfg;
+    ASSERT_EQ(sc.estimator.cusum_threshold, h) << cfg;
+    ASSERT_EQ(sc.estimator.cusum_drift, kappa) << cfg;
     std::uint64_t cfg_alarms = 0, frames = 0, cfg_dies = 0;
     for (std::uint64_t seed = 1; seed <= 200; ++seed) {
       const RunResult r = run(sc, seed);

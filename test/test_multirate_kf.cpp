@@ -509,6 +509,47 @@ TEST(MultiRateKf, SlipDetectionFollowsASlippingDie) {
   EXPECT_GT(err_off, 3.0e-6) << "without detection";
 }
 
+// GIVEN a settled filter and a run of frames that report the neighbouring die
+// (+220 um, the localiser's outliers) WHEN they arrive THEN the gate rejects
+// them and the slip detector takes them for no evidence (slip_max 50 um):
+// no alarm, the offset stays; with slip_max above the pitch each would add
+// a clipped +3 sigma to the CUSUM and the run would raise an alarm.
+TEST(MultiRateKf, OutliersFromTheNeighbouringDieAreNoSlip) {
+  EstimatorParams p = base_params();
+  p.gating = true;
+  p.slip_detection = true;
+  const int ticks = 400;
+  for (double slip_max : {50e-6, 1.0}) {
+    p.slip_max_m = slip_max;
+    Recording r = record(p, ticks, 20, 8, 7, 0, Eigen::Vector3d(0.0, 0.0, 5e-6));
+    int outliers = 0;
+    for (Frame& fr : r.frames) {
+      if (fr.capture >= 160 && fr.capture < 240) {
+        fr.z += 220e-6;
+        ++outliers;
+      }
+    }
+    ASSERT_GE(outliers, 8);
+    MultiRateKalmanFilter f(p);
+    for (int k = 0; k < ticks; ++k) {
+      for (const Frame& fr : r.frames) {
+        if (fr.release == k) f.push_vision({fr.capture * kH, fr.z});
+      }
+      f.tick(k > 0 ? r.u[static_cast<std::size_t>(k - 1)] : 0.0, r.z_e[static_cast<std::size_t>(k)]);
+    }
+    if (slip_max < 1e-3) {
+      EXPECT_EQ(f.diagnostics().frames_gated, static_cast<std::uint64_t>(outliers));
+      EXPECT_EQ(f.diagnostics().slip_alarms, 0u);
+      EXPECT_NEAR(f.poi_offset_m(), 5e-6, 4 * p.sigma_vision_m / std::sqrt(20.0));
+    } else {
+      // Without the bound the clipped outliers raise an alarm, whose re-open
+      // lets the rest of them through: the filter follows the neighbour.
+      EXPECT_GE(f.diagnostics().slip_alarms, 1u);
+      EXPECT_LT(f.diagnostics().frames_gated, static_cast<std::uint64_t>(outliers));
+    }
+  }
+}
+
 TEST(MultiRateKf, ValidateNamesTheField) {
   EstimatorParams p = base_params();
   p.sigma_vision_m = -1.0;

@@ -135,9 +135,10 @@ TEST(ScenarioConfigs, EveryFileParsesToSi) {
     EXPECT_EQ(ep.bias_random_walk_m_per_sqrt_s, 0.0);
     EXPECT_TRUE(ep.slip_detection);
     EXPECT_EQ(ep.cusum_drift, 0.5);
-    EXPECT_EQ(ep.cusum_threshold, 8.0);
+    EXPECT_EQ(ep.cusum_threshold, 9.0);
     EXPECT_EQ(ep.cusum_clip, 3.0);
     expect_si(ep.slip_reopen_sigma_m, 10e-6, "slip_reopen_sigma 10 um");
+    expect_si(ep.slip_max_m, 50e-6, "slip_max 50 um");
     EXPECT_LT(ep.threshold_m, 0.0);  // not given: Algorithm 4's default
     EXPECT_EQ(ep.history_s, 0.0);
     EXPECT_EQ(ep.plant.mass_kg, sc.plant.mass_kg);

@@ -1,5 +1,6 @@
 #include "poi_motion/estimation/multirate_kf.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -84,6 +85,7 @@ void EstimatorParams::validate(const std::string& prefix) const {
   require_positive(p + "cusum_threshold", cusum_threshold);
   require_positive(p + "cusum_clip", cusum_clip);
   require_non_negative(p + "slip_reopen_sigma_m", slip_reopen_sigma_m);
+  require_positive(p + "slip_max_m", slip_max_m);
   require(std::isfinite(threshold_m), p + "threshold_m", threshold_m,
           "must be finite (< 0 selects Algorithm 4's (sigma_encoder + sigma_vision)/2)");
   require_non_negative(p + "history_s", history_s);
@@ -162,8 +164,7 @@ void MultiRateKalmanFilter::init(const EstimatorParams& params, const Vec& x0) {
   pending_new_die_ = false;
   encoder_offset_m_ = 0.0;
   literal_correction_m_ = 0.0;
-  cusum_pos_ = cusum_neg_ = cusum_pos_sum_ = cusum_neg_sum_ = 0.0;
-  cusum_pos_n_ = cusum_neg_n_ = 0;
+  reset_change_detector();
   history_len_ = p_.history_ticks();
   history_.assign(static_cast<std::size_t>(history_len_), Entry{});
   queue_size_ = 0;
@@ -232,8 +233,7 @@ void MultiRateKalmanFilter::tick(double u_prev_n, double z_encoder_m) {
     die_epoch_tick_ = k_;
     ++diag_.die_changes;
     if (bias_modelled()) reopen += p_.die_change_sigma_m * p_.die_change_sigma_m;
-    cusum_pos_ = cusum_neg_ = cusum_pos_sum_ = cusum_neg_sum_ = 0.0;
-    cusum_pos_n_ = cusum_neg_n_ = 0;
+    reset_change_detector();
   }
   if (!std::isfinite(u_prev_n)) u_prev_n = 0.0;  // a bad input must not poison the state
   if (k_ == 0) {
@@ -378,12 +378,22 @@ void MultiRateKalmanFilter::fuse_repropagate(std::int64_t s, double z) {
   P_ = P;
 }
 
+void MultiRateKalmanFilter::reset_change_detector() {
+  cusum_pos_ = cusum_neg_ = cusum_pos_sum_ = cusum_neg_sum_ = 0.0;
+  cusum_pos_n_ = cusum_neg_n_ = 0;
+}
+
+// Two-sided CUSUM (Page 1954) on the frames' normalised, clipped
+// innovations, gated ones included (a slip beyond the gate is a slip too).
+// Frames further off than slip_max_m are another die (the localiser's
+// outliers, +-pitch) or no die at all: no evidence of a slip.  Before that
+// rule 5 % outlier frames raised a false alarm in 18.5 % of runs (2.1 %
+// without outliers; poi_slip_study).
 bool MultiRateKalmanFilter::update_change_detector(double nu, double S) {
-  double n = nu / std::sqrt(S);
-  if (n > p_.cusum_clip) n = p_.cusum_clip;
-  if (n < -p_.cusum_clip) n = -p_.cusum_clip;
-  cusum_pos_ = cusum_pos_ + n - p_.cusum_drift;
-  cusum_neg_ = cusum_neg_ - n - p_.cusum_drift;
+  if (!(std::fabs(nu) <= p_.slip_max_m)) return false;
+  const double n = std::clamp(nu / std::sqrt(S), -p_.cusum_clip, p_.cusum_clip);
+  cusum_pos_ += n - p_.cusum_drift;
+  cusum_neg_ += -n - p_.cusum_drift;
   if (cusum_pos_ <= 0.0) { cusum_pos_ = 0.0; cusum_pos_sum_ = 0.0; cusum_pos_n_ = 0; }
   else { cusum_pos_sum_ += nu; ++cusum_pos_n_; }
   if (cusum_neg_ <= 0.0) { cusum_neg_ = 0.0; cusum_neg_sum_ = 0.0; cusum_neg_n_ = 0; }
@@ -393,8 +403,7 @@ bool MultiRateKalmanFilter::update_change_detector(double nu, double S) {
   else if (cusum_neg_ > p_.cusum_threshold) shift = cusum_neg_sum_ / cusum_neg_n_;
   else return false;
   pending_reopen_m2_ += p_.slip_reopen_sigma_m * p_.slip_reopen_sigma_m + shift * shift;
-  cusum_pos_ = cusum_neg_ = cusum_pos_sum_ = cusum_neg_sum_ = 0.0;
-  cusum_pos_n_ = cusum_neg_n_ = 0;
+  reset_change_detector();
   ++diag_.slip_alarms;
   return true;
 }

@@ -78,9 +78,11 @@ RunResult run_closed_loop(const Scenario& sc, const RunOptions& opt) {
     const double z_e = machine.encoder();
     const EstimatorDiagnostics& dg = ctl.estimator().diagnostics();
     const std::uint64_t processed_before = dg.frames_fused + dg.frames_gated;
+    const std::uint64_t alarms_before = dg.slip_alarms;
     auto t0 = Clock::now();
     const double u = ctl.tick(z_e);
     res.timing.controller_s += seconds_since(t0);
+    if (dg.slip_alarms != alarms_before) res.slip_alarm_ticks.push_back(k);
     if (kk == 0) res.theta.push_back(ctl.ilc().theta());  // the feedforward of this die's iteration
     z_true[static_cast<std::size_t>(kk)] = z;
     z_hat[static_cast<std::size_t>(kk)] = ctl.z_hat_m();

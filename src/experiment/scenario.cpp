@@ -85,6 +85,10 @@ void Scenario::validate() const {
   localizer.validate("localizer");
   require_positive("localizer.sigma_um", localizer_sigma_m);
   estimator.validate("estimator");
+  // A die further off than half a pitch is indistinguishable from its
+  // neighbour: the slip detector must not follow the camera onto it.
+  require(estimator.slip_max_m < 0.5 * pitch_m, "estimator.slip_max_um", std::round(estimator.slip_max_m * 1e12) / 1e6,
+          "must be < half the pitch = " + format_value(0.5 * pitch_m * 1e6) + " um");
   pid.validate("controller");
   trajectory.validate("trajectory");
   ilc.validate("ilc");
@@ -229,6 +233,7 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
     ep.cusum_threshold = es.number("cusum_threshold", ep.cusum_threshold, 1.0, 1e-6, 1e6);
     ep.cusum_clip = es.number("cusum_clip", ep.cusum_clip, 1.0, 1e-6, 1e6);
     ep.slip_reopen_sigma_m = es.number("slip_reopen_sigma_um", ep.slip_reopen_sigma_m, 1e-6, 0.0, 1e6);
+    ep.slip_max_m = es.number("slip_max_um", ep.slip_max_m, 1e-6, 1e-3, 1e6);
     ep.threshold_m = es.number("threshold_um", -1e-6, 1e-6, 0.0, 1e6);  // absent or ~: (s_e + s_v)/2
     ep.history_s = es.number("history_ms", 0.0, 1e-3, 0.0, 1e5);
     ep.vision_timeout_s = es.number("vision_timeout_ms", 0.0, 1e-3, 0.0, 1e6);

@@ -91,9 +91,10 @@ struct EstimatorParams {
   double gate_probability = 0.9999;              //!< gate quantile, in (0.5, 1)
   bool slip_detection = true;                    //!< CUSUM change detection on b
   double cusum_drift = 0.5;                      //!< CUSUM allowance kappa [innovation sigmas]
-  double cusum_threshold = 8.0;                  //!< CUSUM alarm level h [innovation sigmas]
+  double cusum_threshold = 9.0;                  //!< CUSUM alarm level h [innovation sigmas]
   double cusum_clip = 3.0;                       //!< clip of each normalised innovation
   double slip_reopen_sigma_m = 10e-6;            //!< re-open added on a slip alarm [m]
+  double slip_max_m = 50e-6;                     //!< larger innovations are not a slip (another die) [m]
   double threshold_m = -1.0;                     //!< Algorithm 4's E [m]; < 0: (s_e + s_v)/2
   double history_s = 0.0;                        //!< delay history [s]; 0: 2 tau + 2 h_vision + 2 ms
   double vision_timeout_s = 0.0;                 //!< declare vision lost after [s]; 0: 3 h_vision + tau
@@ -264,6 +265,7 @@ class MultiRateKalmanFilter {
   double cusum_pos_ = 0.0, cusum_neg_ = 0.0;
   double cusum_pos_sum_ = 0.0, cusum_neg_sum_ = 0.0;  //!< raw innovations over the current run
   int cusum_pos_n_ = 0, cusum_neg_n_ = 0;
+  void reset_change_detector();
 
   std::vector<Entry> history_;
   std::int64_t history_len_ = 1;

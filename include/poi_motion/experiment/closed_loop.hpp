@@ -51,6 +51,7 @@ struct RunResult {
   std::int64_t first_fault_tick = -1;     //!< tick of the first fault (-1: none)
   std::uint64_t learning_skipped = 0;     //!< iterations not learned from
   std::uint64_t updates_refused = 0;      //!< basis-ILC updates taken back (cost growth, bounds)
+  std::vector<std::int64_t> slip_alarm_ticks;  //!< ticks in which the slip detector fired
 };
 
 struct RunOptions {
