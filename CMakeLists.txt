@@ -202,6 +202,13 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
             $<TARGET_FILE:poi_motion_core>)
   # run_launch.py: the scripts' roslaunch fails when a node crashed or the run stopped short.
   add_test(NAME test_run_launch COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_run_launch.py)
+  # Network isolation (issue 12): a launch through run_launch.py listens in a namespace of its own, unreachable
+  # from outside it; POI_MOTION_NETWORK=host, the control, is reachable.
+  add_test(NAME test_network_isolation
+    COMMAND ${CATKIN_DEVEL_PREFIX}/env.sh /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_network_isolation.py
+            ${CMAKE_CURRENT_SOURCE_DIR}/launch/experiment.launch ${CMAKE_CURRENT_SOURCE_DIR}/test/config/one_die.yaml
+            ${CMAKE_CURRENT_SOURCE_DIR}/scripts)
+  set_tests_properties(test_network_isolation PROPERTIES TIMEOUT 600)
   add_test(NAME test_complementary_scipy
     COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_complementary_scipy.py
             $<TARGET_FILE:poi_filter_tool>)

@@ -6,8 +6,14 @@ export PATH=/usr/bin:/bin:/usr/sbin:/sbin:$PATH
 POI_REPO=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 export POI_REPO
 POI_JOBS=${POI_JOBS:-$(nproc)}
-# The ROS master and every node listen on the loopback address only.
-export ROS_HOSTNAME=${ROS_HOSTNAME:-localhost}
+# Nodes and clients use the loopback address, unless ROS_HOSTNAME or ROS_IP is
+# set (a multi-host setup).  That alone does not keep a run private (each
+# roscpp node's XML-RPC server listens on 0.0.0.0 whatever these say): the
+# scripts start ROS in a network namespace of its own (isolated.sh,
+# run_launch.py), unless POI_MOTION_NETWORK=host.
+if [ -z "${ROS_HOSTNAME:-}" ] && [ -z "${ROS_IP:-}" ]; then
+  export ROS_HOSTNAME=localhost
+fi
 export ROS_MASTER_URI=${ROS_MASTER_URI:-http://127.0.0.1:11311}
 
 poi_build() {

@@ -22,7 +22,9 @@ run="$POI_REPO/install/poi_motion/lib/poi_motion/poi_run"
 # time; gives the full machine's single run above, number for number.
 mkdir -p "$out/ros"
 # run_launch.py fails the script when a node crashed or the run stopped short
-# (roslaunch itself exits 0 then).
+# (roslaunch itself exits 0 then), and runs roslaunch in a network namespace of
+# its own (POI_MOTION_NETWORK=host: on this host's network; scripts/join.sh
+# reaches the running launch).
 "$POI_REPO/scripts/run_launch.py" --log "$out/ros/launch.log" --expect "$out/ros/table.txt" -- \
   -p 11311 poi_motion experiment.launch scenario:="$scenario" report:="$out/ros" record:=true
 echo
