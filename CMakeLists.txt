@@ -239,6 +239,10 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
               poi_motion_ros)
   add_rostest(test/hardware.test DEPENDENCIES vision_node controller_node poi_motion_ros)
   add_rostest(test/attack.test DEPENDENCIES table_sim_node controller_node evaluator_node poi_motion_ros)
+  # The attack catalogue (issue 12; scripts/attack_catalogue.py prints it): field attacks, kills, disk full.
+  add_rostest(test/attack_fields.test DEPENDENCIES table_sim_node controller_node evaluator_node poi_motion_ros)
+  add_rostest(test/attack_lifecycle.test DEPENDENCIES table_sim_node vision_node controller_node evaluator_node
+              bag_recorder_node poi_motion_ros)
   add_rostest(test/vision_sigkill.test DEPENDENCIES table_sim_node vision_node controller_node evaluator_node poi_motion_ros)
   add_rostest(test/bad_param.test ARGS bin_dir:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}
               DEPENDENCIES table_sim_node vision_node controller_node bag_recorder_node wirebonder_sim_node

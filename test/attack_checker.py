@@ -6,8 +6,9 @@ the live topics with a few lines of rospy, as issue 12 found them:
   vision_huge     a VisionMeasurement FOUND with x_m = 1e300
   vision_nan      one with sigma_m NaN
   encoder_huge    an EncoderSample with position 1e300 (next tick)
-  command_huge    ForceCommands of 1e6 N for the tick in flight (the amplifier limits them)
+  command_huge    ForceCommands of 1e6 N for the tick in flight
   command_flood   500 forged ForceCommands for old ticks
+                  (both from another node than the controller: ignored, counted)
   encoder_jump    an EncoderSample tick +1000 (last: it faults the supervisor)
 
 Outcome: no node dies, the run ends (sim/evaluation_done), every rejection is
@@ -160,7 +161,9 @@ class Attack(unittest.TestCase):
                                 int(ctl["encoder repeats answered"]), 1)
         self.assertIn(ctl["supervisor state"], ("ok", "degraded"))  # after the reset
         self.assertGreaterEqual(int(ctl["supervisor transitions"]), 2)
-        self.assertGreaterEqual(int(sim["stale commands"]), 400)
+        # The forged commands come from another node than the controller: the
+        # drive takes its commands from one master only (all 520 ignored).
+        self.assertGreaterEqual(int(sim["commands from another node"]), 520)
         # The table: inside the travel window all along, and after the fault
         # within 2 mm of where it was.
         self.assertTrue(all(abs(x) < 0.2 for _, x in truth))

@@ -163,3 +163,53 @@ TEST(SimulatedAmplifier, EnforcesItsOwnLimitWhateverTheControllerSends) {
   EXPECT_NE(parse_scenario_error("table: {amplifier_limit_n: 0}\n").find("table.amplifier_limit_n = 0"),
             std::string::npos);
 }
+
+// GIVEN a table driven outward by a forged or broken command stream WHEN it
+// passes the limit switch (table.limit_switch_mm, 250 mm) THEN the drive
+// applies no outward force any more (counted), the table stops within the
+// switch plus its coasting distance, and inward force is applied again.
+TEST(SimulatedAmplifier, LimitSwitchesCutAnOutwardForce) {
+  Scenario sc = parse_scenario("dies: {offsets_um: [0]}\nplant: {force_noise_n: 0}\ntable: {limit_switch_mm: 1}\n"
+                               "supervisor: {travel_min_mm: -0.5, travel_max_mm: 0.5}\n");
+  ASSERT_DOUBLE_EQ(sc.limit_switch_m, 1e-3);
+  SimulatedMachine m(sc, 1);
+  std::int64_t k = 0;
+  double max_x = 0.0;
+  for (; k < 4000; ++k) {  // 0.5 s of +300 N
+    m.begin_tick(k);
+    m.apply_force(300.0);
+    max_x = std::max(max_x, m.table_position_m());
+  }
+  EXPECT_GT(m.limit_switch_ticks(), 3000u);
+  // Past the switch at most by what it coasts: 40 N s/m on 4 kg stops it.
+  EXPECT_GT(max_x, 1e-3);
+  EXPECT_LT(max_x, 1e-3 + 0.2 * 300.0 / sc.plant.damping_n_s_per_m * sc.plant.mass_kg / sc.plant.damping_n_s_per_m);
+  EXPECT_NEAR(m.poi_velocity_m_per_s(), 0.0, 1e-2);
+  const std::uint64_t cut = m.limit_switch_ticks();
+  const double v0 = m.poi_velocity_m_per_s();
+  m.begin_tick(k++);
+  m.apply_force(-50.0);  // back towards the travel: applied
+  EXPECT_EQ(m.limit_switch_ticks(), cut);
+  EXPECT_LT(m.poi_velocity_m_per_s(), v0 - 0.9 * 50.0 / sc.plant.mass_kg * sc.h_encoder_s);
+  EXPECT_NE(parse_scenario_error("table: {limit_switch_mm: 150}\n").find("table.limit_switch_mm = 150"),
+            std::string::npos);
+}
+
+// GIVEN the synthetic camera WHEN the controller's ROI points at another die
+// than the schedule's (a job held by a fault) THEN it measures the die
+// nearest the ROI: the camera sees what is at the ROI, not a plan.
+TEST(SimulatedCamera, MeasuresTheDieNearestTheRoi) {
+  Scenario sc = parse_scenario("dies: {offsets_um: [0, 0, 0, 0, 0]}\nsensors: {sigma_vision_um: 0.001}\n");
+  SimulatedMachine m(sc, 1);
+  cv::Mat frame;
+  m.begin_tick(0);
+  EXPECT_EQ(m.die(), 0);
+  for (int die : {0, 1, 2, 4}) {
+    m.begin_tick(0);  // a capture tick; the schedule's die is 0
+    const Capture c = m.capture(-die * sc.pitch_m + 30e-6, frame);
+    ASSERT_TRUE(c.captured);
+    EXPECT_EQ(c.die, die);
+    EXPECT_NEAR(c.synthetic_m, -die * sc.pitch_m, 1e-8) << "die " << die;
+  }
+  EXPECT_EQ(m.capture(std::nan(""), frame).die, 0) << "no ROI: the schedule's die";
+}

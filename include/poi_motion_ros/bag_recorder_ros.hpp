@@ -75,9 +75,15 @@ class BagRecorderRos {
   ros::Publisher ready_pub_;
   ros::Publisher closed_pub_;
   ros::WallTimer poll_timer_;
+  ros::Publisher diagnostics_pub_;
+  ros::WallTime last_diagnostics_;
+  void publish_diagnostics();  //!< with mutex_ held
 
   mutable std::mutex mutex_;  //!< guards everything below
-  rosbag::Bag bag_;
+  //! The bag; released (not destroyed) when closing it failed: rosbag's
+  //! destructor would close it again and throw out of a destructor, which
+  //! aborts the process (and the nodelet manager with it).
+  std::unique_ptr<rosbag::Bag> bag_;
   bool open_ = false;
   bool ready_ = false;
   bool run_over_ = false;     //!< the last trial_summary was received

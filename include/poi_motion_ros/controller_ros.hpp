@@ -162,6 +162,7 @@ class ControllerRos {
   std::uint64_t encoder_jumps_ = 0;    //!< sequence jumps beyond the supervisor's window (not filled)
   std::uint64_t encoder_rejected_ = 0; //!< samples with a non-finite or implausible position (run as missing)
   std::uint64_t bad_stamps_ = 0;       //!< measurements whose stamp gives no control period
+  std::uint64_t measurements_no_die_ = 0;  //!< a defined status other than FOUND (no position to fuse)
   std::uint64_t joint_states_refused_ = 0;  //!< joint_states without the axis, or with a stamp before the first
   std::string joint_name_;             //!< ~joint_name
   double camera_x_m_ = 0.0;            //!< ~camera_x_m: world x of the camera frame's origin (calibration)

@@ -127,6 +127,9 @@ struct TableSimOptions {
                                        //!< 0 N is applied and the run goes on (no hang on a lost command)
   int command_timeout_ticks = 8;       //!< ~command_timeout_ticks: wall clock, the drive's watchdog: a
                                        //!< command older than this many ticks is not applied (0 N instead)
+  std::string controller_node;         //!< ~controller_node: the only node whose commands are applied
+                                       //!< (e.g. /controller); empty: the first node whose command is
+                                       //!< taken; every other publisher's are counted and ignored
   //! Throws poi_motion::ConfigError naming the parameter (`ns`: the private namespace, e.g. "/table_sim/").
   void validate(const std::string& ns = "~") const;
 };
@@ -149,6 +152,9 @@ struct TableSimStats {
   std::uint64_t watchdog_ticks = 0;          //!< wall clock: ticks at 0 N, the last command too old
   std::uint64_t amplifier_clamps = 0;        //!< forces the amplifier clamped to its limit
   std::uint64_t command_timeouts = 0;        //!< lock-step: ~command_wait_s passed without the command
+  std::uint64_t foreign_commands = 0;        //!< from another node than the controller (ignored)
+  std::uint64_t limit_switch_ticks = 0;      //!< ticks a limit switch cut an outward force
+  std::uint64_t acks_beyond = 0;             //!< acks counting more measurements than were sent (clamped)
   double max_timer_lateness_s = 0.0;         //!< wall-clock mode: worst tick-timer lateness [s]
   double wall_time_s = 0.0;                  //!< from tick 0 to the last force [s]
 };
@@ -185,7 +191,7 @@ class TableSimRos {
   static TableSimOptions read_options(const ros::NodeHandle& pnh);
 
   // Callbacks: each locks the state and calls one member function.
-  void on_command(const poi_motion::ForceCommand::ConstPtr& msg);
+  void on_command(const ros::MessageEvent<poi_motion::ForceCommand const>& ev);
   void on_ack(const std_msgs::UInt64::ConstPtr& msg);
   void on_ack_timeout(const ros::WallTimerEvent& ev);
   void on_start_poll(const ros::WallTimerEvent& ev);
@@ -258,7 +264,9 @@ class TableSimRos {
   bool evaluator_ready_ = false;
   ros::WallTime start_wall_;
   //! Wall-time log throttles.
-  ros::WallTime last_late_warning_, last_stale_warning_, last_bad_force_warning_, last_start_info_;
+  ros::WallTime last_late_warning_, last_stale_warning_, last_bad_force_warning_, last_start_info_,
+      last_foreign_warning_;
+  std::string commander_;  //!< the node whose commands are applied (~controller_node, or the first)
   bool have_command_ = false;
   poi_motion::ForceCommand last_command_;  //!< wall-clock mode: the latest one
   TableSimStats stats_;

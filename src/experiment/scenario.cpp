@@ -89,6 +89,13 @@ void Scenario::validate() const {
   // neighbour: the slip detector must not follow the camera onto it.
   require(estimator.slip_max_m < 0.5 * pitch_m, "estimator.slip_max_um", std::round(estimator.slip_max_m * 1e12) / 1e6,
           "must be < half the pitch = " + format_value(0.5 * pitch_m * 1e6) + " um");
+  // The machine's own limit switches sit outside the controller's travel
+  // window: the supervisor stops the table first, the switches only when it
+  // cannot (a forged command, a dead controller).
+  require(limit_switch_m > std::max(std::fabs(supervisor.travel_min_m), std::fabs(supervisor.travel_max_m)),
+          "table.limit_switch_mm", limit_switch_m * 1e3,
+          "must lie outside the supervisor's travel window [" + format_value(supervisor.travel_min_m * 1e3) + ", " +
+              format_value(supervisor.travel_max_m * 1e3) + "] mm");
   pid.validate("controller");
   trajectory.validate("trajectory");
   ilc.validate("ilc");
@@ -181,6 +188,7 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
     sc.table.poi_damping_n_s_per_m = tb.number("poi_damping_n_s_per_m", sc.table.poi_damping_n_s_per_m, 1.0, 0.0, 1e9);
     sc.table.substeps = static_cast<int>(tb.integer("substeps", sc.table.substeps, 1.0, 1000.0));
     sc.amplifier_limit_n = tb.number("amplifier_limit_n", sc.amplifier_limit_n, 1.0, 1e-3, 1e6);
+    sc.limit_switch_m = tb.number("limit_switch_mm", sc.limit_switch_m, 1e-3, 1e-3, 1e6);
     tb.finish();
 
     Section cam(top.get("camera"), "camera");

@@ -50,6 +50,23 @@ double SimulatedMachine::die_position_m(int die, double t) const {
   return poi_position_m() - die * sc_.pitch_m + true_offset_m(die, t);
 }
 
+int SimulatedMachine::die_nearest_m(double x_m, double t) const {
+  if (!std::isfinite(x_m)) return die_;
+  const int n = static_cast<int>(sc_.offsets_m.size());
+  // Die j sits near poi - j pitch: start from the rounded index, then its neighbours.
+  const double j0 = std::round((poi_position_m() - x_m) / sc_.pitch_m);
+  int best = static_cast<int>(std::clamp(j0, 0.0, static_cast<double>(n - 1)));
+  double best_d = std::fabs(die_position_m(best, t) - x_m);
+  for (int j = std::max(0, best - 1); j <= std::min(n - 1, best + 1); ++j) {
+    const double d = std::fabs(die_position_m(j, t) - x_m);
+    if (d < best_d) {
+      best = j;
+      best_d = d;
+    }
+  }
+  return best;
+}
+
 double SimulatedMachine::table_position_m() const { return ode_ ? ode_->table_position_m() : x_(0); }
 double SimulatedMachine::poi_position_m() const { return ode_ ? ode_->poi_position_m() : x_(0); }
 double SimulatedMachine::poi_velocity_m_per_s() const { return ode_ ? ode_->poi_velocity_m_per_s() : x_(1); }
@@ -66,8 +83,12 @@ Capture SimulatedMachine::capture(double roi_request_m, cv::Mat& frame) {
   const double h = sc_.h_encoder_s;
   const double t = time_s();
   c.capture_tick = k_;
-  c.die = die_;
-  c.d_nom_m = d_nom_m();
+  // The camera sees the die nearest the ROI the controller asked for, not
+  // the die the schedule has reached: after a supervisor fault held the job
+  // for a few iterations, the two differ by as many pitches.
+  const int seen = die_nearest_m(roi_request_m, t);
+  c.die = seen;
+  c.d_nom_m = -seen * sc_.pitch_m;
   // Every random number is drawn whatever happens to the frame, so settings
   // do not shift the streams.
   const double noise = sc_.sigma_vision_m * rng_vis_.normal();
@@ -78,7 +99,7 @@ Capture SimulatedMachine::capture(double roi_request_m, cv::Mat& frame) {
   if (u_drop < sc_.frame_drop_probability) return c;
   c.captured = true;
   if (!camera_) {
-    c.synthetic_m = die_position_m(die_, t) + noise;
+    c.synthetic_m = die_position_m(seen, t) + noise;
     if (u_out < sc_.outlier_probability) c.synthetic_m += (u_sign < 0.5 ? -1.0 : 1.0) * sc_.pitch_m;
     return c;
   }
@@ -91,7 +112,7 @@ Capture SimulatedMachine::capture(double roi_request_m, cv::Mat& frame) {
   const double half_blur = 0.5 * sc_.camera.exposure_s * poi_velocity_m_per_s();
   const int n_dies = static_cast<int>(sc_.offsets_m.size());
   scene_.clear();
-  for (int j = std::max(0, die_ - 3); j <= std::min(n_dies - 1, die_ + 3); ++j) {
+  for (int j = std::max(0, seen - 3); j <= std::min(n_dies - 1, seen + 3); ++j) {
     const double xj = die_position_m(j, t) - c.roi_center_m;
     scene_.push_back({xj - half_blur, xj + half_blur, 0.0});
   }
@@ -113,6 +134,13 @@ void SimulatedMachine::apply_force(double u_n) {
   if (!std::isfinite(u_n) || std::fabs(u_n) > lim) {
     ++amplifier_clamps_;
     u_n = std::isfinite(u_n) ? std::clamp(u_n, -lim, lim) : 0.0;
+  }
+  // The limit switches: beyond them the drive refuses any force that pushes
+  // further out (whoever sends it); back towards the travel is allowed.
+  const double x = table_position_m();
+  if ((x > sc_.limit_switch_m && u_n > 0.0) || (x < -sc_.limit_switch_m && u_n < 0.0)) {
+    ++limit_switch_ticks_;
+    u_n = 0.0;
   }
   const double f = u_n + sc_.force_noise_n * rng_force_.normal();
   if (ode_) {

@@ -10,8 +10,10 @@
 #include <poi_motion/TrialSummary.h>
 #include <std_msgs/Bool.h>
 #include <std_msgs/UInt64.h>
+#include <diagnostic_msgs/DiagnosticArray.h>
 
 #include "poi_motion/validation.hpp"
+#include "poi_motion_ros/diagnostics.hpp"
 #include "poi_motion_ros/params.hpp"
 
 namespace poi_motion_ros {
@@ -47,12 +49,14 @@ BagRecorderRos::BagRecorderRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh
     throw poi_motion::ConfigError(pnh_.resolveName("bag") + " = " + path_ +
                                   ": is (or is in) a symbolic link; refused (give a plain path)");
   }
-  bag_.open(path_, rosbag::bagmode::Write);  // throws rosbag::BagException naming the file
+  bag_ = std::make_unique<rosbag::Bag>();
+  bag_->open(path_, rosbag::bagmode::Write);  // throws rosbag::BagException naming the file
   open_ = true;
   last_message_ = ros::WallTime::now();
 
   ready_pub_ = nh_.advertise<std_msgs::Bool>("recorder/ready", 1, /*latch=*/true);
   closed_pub_ = nh_.advertise<std_msgs::UInt64>("recorder/closed", 1, /*latch=*/true);
+  diagnostics_pub_ = nh_.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
   const ros::TransportHints hints = ros::TransportHints().tcpNoDelay();
   for (const std::string& t : topics_) {
     counts_[t] = 0;
@@ -84,7 +88,7 @@ void BagRecorderRos::on_message(const std::string& topic,
     if (!open_) return;
     const ros::Time t = std::max(ev.getReceiptTime(), ros::TIME_MIN);
     try {
-      bag_.write(topic, t, *ev.getConstMessage(), ev.getConnectionHeaderPtr());
+      bag_->write(topic, t, *ev.getConstMessage(), ev.getConnectionHeaderPtr());
     } catch (const std::exception& e) {
       // A full disk or a write error stops the recording, never the loop or
       // the manager: what was written stays (rosbag reindex recovers it).
@@ -93,6 +97,7 @@ void BagRecorderRos::on_message(const std::string& topic,
       ++write_errors_;
       failed_ = true;
       close_bag();
+      publish_diagnostics();
       return;
     }
     ++counts_[topic];
@@ -125,16 +130,42 @@ void BagRecorderRos::on_poll(const ros::WallTimerEvent&) {
     ROS_INFO("recorder: every awaited topic has a publisher; ready");
   }
   if (open_ && run_over_ && (ros::WallTime::now() - last_message_).toSec() >= quiet_s_) close_bag();
+  if (due(&last_diagnostics_, 1.0)) publish_diagnostics();
+}
+
+void BagRecorderRos::publish_diagnostics() {
+  diagnostic_msgs::DiagnosticStatus st;
+  st.name = "poi_motion recorder";
+  st.hardware_id = "poi_motion";
+  st.values.push_back(diag_kv("bag", path_));
+  st.values.push_back(diag_kv("recording", open_));
+  st.values.push_back(diag_kv("messages written", total_));
+  st.values.push_back(diag_kv("write errors", write_errors_));
+  st.values.push_back(diag_kv("callback errors", callback_errors_.load()));
+  if (failed_) {
+    st.level = diagnostic_msgs::DiagnosticStatus::ERROR;
+    st.message = "recording stopped on a write error after " + std::to_string(total_) +
+                 " messages (a full disk?); the run goes on; rosbag reindex recovers the bag";
+  } else {
+    st.level = diagnostic_msgs::DiagnosticStatus::OK;
+    st.message = open_ ? "recording" : "closed";
+  }
+  diagnostic_msgs::DiagnosticArray arr;
+  arr.header.stamp = ros::Time::now();
+  arr.status.push_back(st);
+  diagnostics_pub_.publish(arr);
 }
 
 void BagRecorderRos::close_bag() {
   if (!open_) return;
   open_ = false;
   try {
-    bag_.close();
+    bag_->close();
   } catch (const std::exception& e) {
     // Never out of a callback or the destructor: said, counted, and the
-    // run is told the recording is over all the same.
+    // run is told the recording is over all the same.  The bag object is
+    // let go of, not destroyed: its destructor would try the close again.
+    (void)bag_.release();
     ++write_errors_;
     failed_ = true;
     ROS_ERROR("recorder: closing %s failed (%s); what was written may need `rosbag reindex`", path_.c_str(),

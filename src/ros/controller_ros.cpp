@@ -232,7 +232,7 @@ void ControllerRos::on_joint_state(const sensor_msgs::JointStateConstPtr& msg) {
     if (!have_clock_) {
       e.tick = 0;
     } else {
-      const double ticks = std::round((msg->header.stamp - clock_stamp_).toSec() / h_encoder_s_);
+      const double ticks = std::round((msg->header.stamp.toSec() - clock_stamp_.toSec()) / h_encoder_s_);
       if (!(ticks >= 0.0 && ticks < 1e15)) {
         ++joint_states_refused_;
         return;
@@ -246,7 +246,17 @@ void ControllerRos::on_joint_state(const sensor_msgs::JointStateConstPtr& msg) {
 
 std::uint64_t ControllerRos::handle_measurement(const poi_motion::VisionMeasurement& m) {
   ++received_;
-  if (m.status != poi_motion::VisionMeasurement::STATUS_FOUND) return received_;
+  if (m.status > poi_motion::VisionMeasurement::STATUS_BAD_IMAGE) {
+    ++measurements_rejected_;
+    ROS_WARN_THROTTLE(1.0, "controller: vision measurement refused: status = %u (accepted: 0 FOUND .. 4 BAD_IMAGE) "
+                      "(%llu refused so far)", static_cast<unsigned>(m.status),
+                      static_cast<unsigned long long>(measurements_rejected_));
+    return received_;
+  }
+  if (m.status != poi_motion::VisionMeasurement::STATUS_FOUND) {
+    ++measurements_no_die_;
+    return received_;
+  }
   // Every field plausible: a camera's field of view is millimetres (|x_m| <= 1 m
   // is generous), sigma and confidence as the message defines them.
   if (!(std::fabs(m.x_m) <= 1.0) || !(m.sigma_m >= 0.0 && m.sigma_m <= 1.0) ||
@@ -259,7 +269,8 @@ std::uint64_t ControllerRos::handle_measurement(const poi_motion::VisionMeasurem
   }
   // The control period the capture falls in, from the stamps: the encoder's
   // clock (its first sample's tick and stamp) and h.
-  const double since_s = have_clock_ ? (m.header.stamp - clock_stamp_).toSec() : m.header.stamp.toSec();
+  // In doubles: ros::Time's difference throws beyond its 32-bit range.
+  const double since_s = have_clock_ ? m.header.stamp.toSec() - clock_stamp_.toSec() : m.header.stamp.toSec();
   const double ticks = std::round(since_s / h_encoder_s_);
   if (!std::isfinite(ticks) || std::fabs(ticks) > 1e15) {
     ++bad_stamps_;
@@ -475,6 +486,13 @@ void ControllerRos::publish_diagnostics(std::uint64_t k) {
   st.values.push_back(diag_kv("encoder gaps", std::to_string(encoder_gaps_)));
   st.values.push_back(diag_kv("encoder stale", std::to_string(encoder_stale_)));
   st.values.push_back(diag_kv("measurements with a bad stamp", bad_stamps_));
+  st.values.push_back(diag_kv("measurements without a die", measurements_no_die_));
+  st.values.push_back(diag_kv("frames from the future", d.frames_from_future));
+  st.values.push_back(diag_kv("frames not finite", d.frames_non_finite));
+  st.values.push_back(diag_kv("frames out of order", d.frames_out_of_order));
+  st.values.push_back(diag_kv("frames duplicate", d.frames_duplicate));
+  st.values.push_back(diag_kv("frames queue full", d.frames_queue_full));
+  st.values.push_back(diag_kv("measurements dropped (inbox full)", ctl_.inbox_dropped()));
   st.values.push_back(diag_kv("joint states refused", joint_states_refused_));
   st.values.push_back(diag_kv("encoder jumps", encoder_jumps_));
   st.values.push_back(diag_kv("measurements refused", measurements_rejected_));

@@ -95,6 +95,7 @@ TableSimOptions TableSimRos::read_options(const ros::NodeHandle& pnh) {
       optional_param(pnh, "recorder_close_timeout_s", o.recorder_close_timeout_s, "a number of seconds");
   o.command_timeout_ticks = optional_param(pnh, "command_timeout_ticks", o.command_timeout_ticks, "an integer");
   o.command_wait_s = optional_param(pnh, "command_wait_s", o.command_wait_s, "a number of seconds");
+  o.controller_node = optional_param<std::string>(pnh, "controller_node", o.controller_node, "a node name");
   o.validate(pnh.getNamespace() + "/");
   return o;
 }
@@ -238,10 +239,26 @@ TableSimStats TableSimRos::current_stats() const {
 // ---------------------------------------------------------------------------
 // Callbacks: lock, call one member.
 
-void TableSimRos::on_command(const poi_motion::ForceCommand::ConstPtr& msg) {
+void TableSimRos::on_command(const ros::MessageEvent<poi_motion::ForceCommand const>& ev) {
   guard_callback("table_sim", "command", &callback_errors_, [&] {
     std::lock_guard<std::mutex> lock(mutex_);
-    handle_command(*msg);
+    // Like a drive on its fieldbus, one master: the controller's commands
+    // only.  Anyone else's (a forged flood that races the controller for
+    // the tick in flight) are counted and ignored.
+    const std::string& from = ev.getPublisherName();
+    if (commander_.empty()) {
+      commander_ = opt_.controller_node.empty() ? from : ros::names::resolve(opt_.controller_node);
+      ROS_INFO("table_sim: commands are taken from %s only", commander_.c_str());
+    }
+    if (from != commander_) {
+      ++stats_.foreign_commands;
+      if (due(&last_foreign_warning_)) {
+        ROS_WARN("table_sim: ignored a command from %s (commands are taken from %s only; %llu ignored so far)",
+                 from.c_str(), commander_.c_str(), static_cast<unsigned long long>(stats_.foreign_commands));
+      }
+      return;
+    }
+    handle_command(*ev.getConstMessage());
   });
 }
 
@@ -531,6 +548,16 @@ void TableSimRos::publish_encoder(const ros::Time& clock) {
 }
 
 void TableSimRos::handle_ack(std::uint64_t count) {
+  // The peer cannot have received more than was sent to it: a larger count
+  // is a lie (or counts forged measurements), taken as everything sent.
+  if (count > stats_.measurements_published) {
+    count = stats_.measurements_published;
+    ++stats_.acks_beyond;
+    if (due(&last_stale_warning_)) {
+      ROS_WARN("table_sim: an ack of %llu measurements, more than were sent; taken as all of them (%llu so far)",
+               static_cast<unsigned long long>(count), static_cast<unsigned long long>(stats_.acks_beyond));
+    }
+  }
   schedule_->acked(count);
   try_advance();
 }
@@ -625,6 +652,7 @@ bool TableSimRos::end_tick(double force_n, bool have_command, std::uint64_t comm
   }
   m.apply_force(force_n);  // the amplifier clamps to its own limit
   stats_.amplifier_clamps = m.amplifier_clamps();
+  stats_.limit_switch_ticks = m.limit_switch_ticks();
   ++stats_.ticks_done;
   if (applied_pub_.getNumSubscribers() > 0) {
     auto a = boost::make_shared<poi_motion::AppliedForce>();
@@ -663,6 +691,9 @@ void TableSimRos::publish_diagnostics() {
   st.values.push_back(diag_kv("refused commands", counts.rejected_commands));
   st.values.push_back(diag_kv("watchdog ticks", counts.watchdog_ticks));
   st.values.push_back(diag_kv("amplifier clamps", counts.amplifier_clamps));
+  st.values.push_back(diag_kv("limit switch ticks", counts.limit_switch_ticks));
+  st.values.push_back(diag_kv("commands from another node", counts.foreign_commands));
+  st.values.push_back(diag_kv("acks beyond the measurements sent", counts.acks_beyond));
   st.values.push_back(diag_kv("refused ROI requests", counts.bad_rois));
   st.values.push_back(diag_kv("mode", opt_.lockstep ? "lock-step" : "wall clock"));
   std::ostringstream msg;
@@ -675,6 +706,9 @@ void TableSimRos::publish_diagnostics() {
   add(counts.rejected_commands, "commands refused (for a tick not yet published)");
   add(counts.watchdog_ticks, "ticks at 0 N by the watchdog (no fresh command)");
   add(counts.amplifier_clamps, "forces clamped by the amplifier");
+  add(counts.limit_switch_ticks, "ticks a limit switch cut the force");
+  add(counts.foreign_commands, "commands from another node than the controller (ignored)");
+  add(counts.acks_beyond, "acks beyond the measurements sent (clamped)");
   add(counts.bad_rois, "camera ROI requests refused");
   add(counts.command_timeouts, "lock-step command timeouts (encoder resent, then 0 N)");
   st.level = msg.tellp() > 0 ? diagnostic_msgs::DiagnosticStatus::WARN : diagnostic_msgs::DiagnosticStatus::OK;

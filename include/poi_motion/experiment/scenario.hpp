@@ -79,6 +79,7 @@ struct Scenario {
   MassDamperParams plant;                //!< the true plant (and the filter's model)
   double force_noise_n = 0.02;           //!< process force noise on the true plant [N]
   double amplifier_limit_n = 300.0;      //!< the simulated amplifier's own force limit [N] (table.amplifier_limit_n)
+  double limit_switch_m = 0.25;          //!< the simulated drive's limit switches at +-this [m] (table.limit_switch_mm)
 
   EstimatorParams estimator;             //!< sensor fields are filled from the above
   PidGains pid;

@@ -63,9 +63,12 @@ class SimulatedMachine {
   void apply_force(double u_n);
   //! Periods whose force the amplifier clamped (or zeroed: not finite).
   std::uint64_t amplifier_clamps() const { return amplifier_clamps_; }
+  //! Ticks a limit switch cut an outward force (|table| > table.limit_switch_mm).
+  std::uint64_t limit_switch_ticks() const { return limit_switch_ticks_; }
 
   //! Truth.
   double die_position_m(int die, double t_s) const;  //!< world x of die (0-based) at t
+  int die_nearest_m(double x_m, double t_s) const;   //!< 0-based die nearest world x (NaN: die())
   double true_offset_m(int die, double t_s) const;   //!< its offset from nominal, vibration included
   double table_position_m() const;
   double poi_position_m() const;
@@ -92,6 +95,7 @@ class SimulatedMachine {
   int die_ = 0;
   double plant_s_ = 0.0, render_s_ = 0.0;
   std::uint64_t amplifier_clamps_ = 0;
+  std::uint64_t limit_switch_ticks_ = 0;
 };
 
 }  // namespace poi_motion
