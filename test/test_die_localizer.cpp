@@ -13,6 +13,7 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "poi_motion/experiment/scenario.hpp"
 #include "poi_motion/statistics.hpp"
 #include "poi_motion/validation.hpp"
 
@@ -549,5 +550,65 @@ TEST(DieLocalizer, FuzzArbitraryImagesNeverThrow) {
   EXPECT_EQ(found, statuses[static_cast<int>(DieStatus::kFound)]);
 }
 
+}  // namespace
+}  // namespace poi_motion
+
+namespace poi_motion {
+namespace {
+// GIVEN a die between its neighbours with a street of g um (pitch 200 + g)
+// on the fair camera with optics blur 1, 1.5 and 2 px, at 40 sub-pixel
+// positions WHEN g shrinks THEN the localiser finds the centre die within
+// 0.3 um in every frame down to the street it claims (kMinStreetPx, 14 um),
+// which the scenario validation enforces.  Below it, it goes wrong (seen:
+// 13 um, 5 of 40 frames off by up to 1.25 um; 3 um, the neighbour reported).
+TEST(DieLocalizer, SeparatesNeighboursDownToItsMinimumStreet) {
+  DieLocalizer loc(params(true));
+  const double min_um = DieLocalizer::kMinStreetPx * kPixel * 1e6;
+  int wrong_below = 0;
+  for (double blur : {1.0, 1.5, 2.0}) {
+    for (double g_um : {3.0, 13.0, min_um, min_um + 1.0, 18.0, 25.0}) {
+      Synth cam = fair_camera();
+      cam.blur_sigma_px = blur;
+      const double pitch = kDie + g_um * 1e-6;
+      int found = 0, wrong = 0, other = 0;
+      double worst = 0.0;
+      for (int i = 0; i < 40; ++i) {
+        const double x = (-5.0 + 0.25 * i) * 1e-6;
+        const DieMeasurement m = loc.locate(render(cam, {at(x - pitch), at(x), at(x + pitch)}, 7 + i));
+        if (m.status == DieStatus::kFound) {
+          const double e = std::fabs(m.x_m - x);
+          worst = std::max(worst, e);
+          (e < 0.3e-6 ? found : wrong) += 1;
+        } else {
+          ++other;
+        }
+      }
+      std::printf("[ sweep ] blur %.1f px, street %5.1f um (%.1f px): found %d, off %d, not found %d, worst %.3f um\n",
+                  blur, g_um, g_um * 1e-6 / kPixel, found, wrong, other, worst * 1e6);
+      if (g_um >= min_um - 1e-9) {
+        EXPECT_EQ(found, 40) << "blur " << blur << " street " << g_um;
+      } else if (blur == 1.0) {
+        wrong_below += wrong;
+      }
+    }
+  }
+  EXPECT_GT(wrong_below, 0) << "the claim is not tight: a narrower street would do";
+}
+
+TEST(DieLocalizer, ScenariosWithStreetsItCannotSeparateAreRefused) {
+  // 200 um dies at 220 um: 20 um streets; offsets 0 and +7 leave 13 um (< 14).
+  try {
+    parse_scenario("dies: {offsets_um: [0, 7], pitch_um: 220}\n");
+    FAIL();
+  } catch (const ConfigError& e) {
+    const std::string w = e.what();
+    EXPECT_NE(w.find("dies.offsets_um[1] = 7"), std::string::npos) << w;
+    EXPECT_NE(w.find("street of 13"), std::string::npos) << w;
+    EXPECT_NE(w.find("4 px = 14 um"), std::string::npos) << w;
+  }
+  EXPECT_NO_THROW(parse_scenario("dies: {offsets_um: [0, 6], pitch_um: 220}\n"));
+  // 195 um dies at 220 um (the case issue 12 reported): 25 um streets, accepted.
+  EXPECT_NO_THROW(parse_scenario("dies: {offsets_um: [0, 5, 0]}\ncamera: {die_size_um: 195}\n"));
+}
 }  // namespace
 }  // namespace poi_motion

@@ -431,11 +431,13 @@ TEST(ScenarioErrors, TouchingNeighbourDiesAreRefused) {
   const std::string msg = config_error("dies: {offsets_um: [20, 15, 0, 20]}");
   expect_contains(msg, "dies.offsets_um[3] = 20");
   expect_contains(msg, "dies 3 and 4");
-  expect_contains(msg, "gap of 0 um");
-  // A 5 um step either way leaves 15 or 25 um: fine.
+  expect_contains(msg, "street of 0 um");
+  // A 5 um step either way leaves 15 or 25 um: fine; 7 um leaves 13 um,
+  // narrower than the localiser separates (4 px = 14 um): refused.
   EXPECT_NO_THROW(parse_scenario("dies: {offsets_um: [0, 5, 10, 5, 0]}"));
+  expect_contains(config_error("dies: {offsets_um: [0, 7]}"), "street of 13 um");
   // A wider pitch makes room.
-  EXPECT_NO_THROW(parse_scenario("dies: {offsets_um: [0, 20], pitch_um: 230}"));
+  EXPECT_NO_THROW(parse_scenario("dies: {offsets_um: [0, 20], pitch_um: 234}"));
 }
 
 TEST(ScenarioErrors, SeedTableWrongLength) {

@@ -19,11 +19,11 @@ namespace {
 
 const std::string kConfig = std::string(POI_MOTION_SOURCE_DIR) + "/config/";
 
-//! 40 dies, the seed's pitch, offsets in [-10, 10] um.
+//! 40 dies, the seed's pitch, offsets in [-9, 9] um (streets of 14 and 32 um).
 std::string forty_dies() {
   std::ostringstream o;
   o << "dies: {offsets_um: [";
-  for (int i = 0; i < 40; ++i) o << (i ? ", " : "") << ((i * 7) % 21) - 10;
+  for (int i = 0; i < 40; ++i) o << (i ? ", " : "") << ((i * 6) % 18) - 9;
   o << "]}\n";
   return o.str();
 }

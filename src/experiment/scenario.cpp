@@ -61,16 +61,19 @@ void Scenario::validate() const {
           iteration_s * 1e3, "gives more than 1e9 ticks in the run (iterations x dies / h_encoder)");
   require(std::fabs(iteration_s / h_encoder_s - ticks_per_iteration()) < 1e-6, "dies.iteration_ms",
           iteration_s * 1e3, "must be a whole number of encoder periods");
-  // Die i sits at -(i-1) pitch + Delta_i: neighbours must not touch (the
-  // camera could not tell them apart, and no wafer looks like that).
+  // Die i sits at -(i-1) pitch + Delta_i: the street between neighbours must
+  // be one the localiser separates (DieLocalizer::kMinStreetPx), or the
+  // camera could report the neighbour as the die.
+  const double min_gap_m = DieLocalizer::kMinStreetPx * camera.pixel_m;
   for (std::size_t i = 0; i + 1 < offsets_m.size(); ++i) {
     const double gap_m = pitch_m - camera.die_size_m + offsets_m[i] - offsets_m[i + 1];
-    if (gap_m <= 0.0) {
+    if (!(gap_m >= min_gap_m - 1e-12)) {
       std::ostringstream o;
       o << "dies " << i + 1 << " and " << i + 2 << " (offsets " << offsets_m[i] * 1e6 << " and "
-        << offsets_m[i + 1] * 1e6 << " um) leave a gap of " << gap_m * 1e6
-        << " um: consecutive offsets must satisfy Delta_i - Delta_(i+1) > die size - pitch = "
-        << (camera.die_size_m - pitch_m) * 1e6 << " um";
+        << offsets_m[i + 1] * 1e6 << " um) leave a street of " << gap_m * 1e6
+        << " um: the localiser separates dies " << DieLocalizer::kMinStreetPx << " px = " << min_gap_m * 1e6
+        << " um apart and more; consecutive offsets must satisfy Delta_i - Delta_(i+1) >= die size - pitch + "
+        << min_gap_m * 1e6 << " um = " << (camera.die_size_m - pitch_m + min_gap_m) * 1e6 << " um";
       throw ConfigError("dies.offsets_um[" + std::to_string(i + 1) + "] = " + std::to_string(offsets_m[i + 1] * 1e6) +
                         ": " + o.str());
     }

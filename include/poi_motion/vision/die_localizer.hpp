@@ -53,6 +53,13 @@ struct DieMeasurement {
 
 class DieLocalizer {
  public:
+  //! The narrowest street (gap between neighbouring dies) it separates [px]:
+  //! every die found within 0.3 um at 4 px and more, for optics blur 1 to
+  //! 2 px on the fair camera; at 3.7 px and less, 1 in 8 frames put the
+  //! centre off by up to 1.5 um, at 0.9 px it reports the neighbour
+  //! (test_die_localizer StreetSweep).  Scenarios with narrower streets are
+  //! refused.
+  static constexpr double kMinStreetPx = 4.0;
   //! Not real-time safe.  Throws ConfigError on bad parameters.
   explicit DieLocalizer(const LocalizerParams& params);
 
