@@ -103,6 +103,67 @@ TEST(SupervisedLoop, GatingOffWithOutliersEndsInAFaultNotARunaway) {
   }
 }
 
+// GIVEN a camera that reports the neighbouring die in every frame (the
+// localiser locked onto the wrong die: the failure issue 12 saw with dies of
+// 195 um at 220 um, which the street check and the tied die size now rule
+// out on our localiser) WHEN the job runs with learning on THEN no runaway:
+// the gate rejects the frames, the slip detector does not follow them
+// (slip_max), the table stays within a pitch of its moves, the supervisor
+// is not ok (vision lost or the estimate against the encoder off), and the
+// basis ILC learns nothing wild.
+TEST(SupervisedLoop, ACameraOnTheWrongDieEndsWithoutARunaway) {
+  const Scenario sc = parse_scenario(forty_dies() + "sensors: {outlier_probability: 1.0}\n");
+  for (std::uint64_t seed = 1; seed <= 3; ++seed) {
+    const RunResult r = run(sc, seed, /*series=*/true);
+    std::printf("[ measured ] seed %llu: state %s, reason %s, first fault tick %lld, value %.1f um, fused %llu, "
+                "gated %llu, learning skipped %llu\n",
+                static_cast<unsigned long long>(seed), to_string(r.supervisor_state), to_string(r.supervisor_reason),
+                static_cast<long long>(r.first_fault_tick), r.supervisor_value * 1e6,
+                static_cast<unsigned long long>(r.diagnostics.frames_fused),
+                static_cast<unsigned long long>(r.diagnostics.frames_gated),
+                static_cast<unsigned long long>(r.learning_skipped));
+    // The camera follows a neighbour: the offset estimate passes 100 um and
+    // the supervisor faults (before, the job went on, dies placed a pitch off).
+    ASSERT_GE(r.first_fault_tick, 0) << "seed " << seed;
+    EXPECT_EQ(r.supervisor_reason, SupervisorReason::kOffsetImplausible) << to_string(r.supervisor_reason);
+    EXPECT_GT(std::fabs(r.supervisor_value), sc.supervisor.offset_max_m);
+    // The table: no further than the dies begun before the fault took it
+    // (a pitch each), and it holds there.
+    const double dies_begun = static_cast<double>(r.first_fault_tick / sc.ticks_per_iteration() + 1);
+    double worst = 0.0;
+    for (const TickRecord& t : r.series) worst = std::max(worst, std::fabs(t.z_encoder_die_m + (t.die - 1) * sc.pitch_m));
+    EXPECT_LT(worst, (dies_begun + 0.5) * sc.pitch_m) << "seed " << seed;
+    // Nothing learned from such iterations (most frames gated).
+    for (const BasisFunctionIlc::Theta& th : r.theta) EXPECT_EQ(th, r.theta.front()) << "seed " << seed;
+  }
+}
+
+// GIVEN the fault above WHEN the operator resets it THEN the filter acquires
+// the offset afresh (mean 0): the supervisor is ok again and the offset
+// estimate is back within its window.
+TEST(SupervisedLoop, AResetAfterTheWrongDieAcquiresTheOffsetAfresh) {
+  Scenario sc = parse_scenario("dies: {offsets_um: [0, 0, 0, 0, 0, 0, 0, 0]}\n");
+  PoiController ctl(sc.controller_params());
+  ctl.start_job(sc.die_nominals_m());
+  double z = 0.0;
+  // A neighbour's frames, fed as if the camera saw them, after a few good ones.
+  for (int k = 0; k < 4000 && ctl.supervisor().state() != SupervisorState::kFault &&
+                  ctl.supervisor().state() != SupervisorState::kStopped;
+       ++k) {
+    if (k % 8 == 0) ctl.push_measurement(k * sc.h_encoder_s, ctl.roi_request_m() + (k > 400 ? 150e-6 : 0.0));
+    ctl.tick(z);
+  }
+  ASSERT_TRUE(ctl.supervisor().state() == SupervisorState::kFault ||
+              ctl.supervisor().state() == SupervisorState::kStopped);
+  ASSERT_EQ(ctl.supervisor().reason(), SupervisorReason::kOffsetImplausible);
+  for (int k = 0; k < 200; ++k) ctl.tick(z);  // the hold
+  ASSERT_TRUE(ctl.reset_fault());
+  for (int k = 0; k < 16; ++k) ctl.tick(z);
+  EXPECT_LT(std::fabs(ctl.estimator().poi_offset_m()), 1e-6);
+  EXPECT_TRUE(ctl.supervisor().state() == SupervisorState::kOk ||
+              ctl.supervisor().state() == SupervisorState::kDegraded);
+}
+
 TEST(SupervisedLoop, DisabledLeavesTheLoopAsItWas) {
   // supervisor.enabled false: the same numbers as with it on, on a clean
   // scenario (it only ever acts on what the clean runs never show).

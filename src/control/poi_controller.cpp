@@ -219,7 +219,10 @@ void PoiController::begin_die(double d_nom_m) {
 double PoiController::tick(double z_encoder_m) { return tick(z_encoder_m, static_cast<std::uint64_t>(ticks_)); }
 
 bool PoiController::reset_fault() {
+  const bool wrong_die = sup_.reason() == SupervisorReason::kOffsetImplausible;
   if (!sup_.reset()) return false;
+  // The camera followed another die: its offset is acquired afresh.
+  if (wrong_die) kf_.reacquire_offset();
   // Plan the die again from where the table is now, the feedback from rest.
   plan_pending_ = true;
   iter_k_ = 0;

@@ -33,6 +33,7 @@ const char* to_string(SupervisorReason r) {
     case SupervisorReason::kEncoderJump: return "encoder sequence jump";
     case SupervisorReason::kEstimatorDiverged: return "estimator diverged (NIS window mean or non-finite state)";
     case SupervisorReason::kCommandInvalid: return "command not finite";
+    case SupervisorReason::kOffsetImplausible: return "die offset implausible (the camera is on another die)";
     case SupervisorReason::kCameraStale: return "camera stale (encoder only)";
     case SupervisorReason::kNisHigh: return "NIS window mean high";
     case SupervisorReason::kSigmaHigh: return "offset sigma high";
@@ -66,6 +67,7 @@ void SupervisorParams::validate(const std::string& prefix) const {
   require_in_range(p + "nis_degraded", nis_degraded, 1e-6, 1e9);
   require_in_range(p + "nis_fault", nis_fault, nis_degraded, 1e9);
   require_in_range(p + "sigma_max_m", sigma_max_m, 1e-12, 1.0);
+  require_in_range(p + "offset_max_m", offset_max_m, 1e-9, 1.0);
   require_in_range(p + "camera_timeout_s", camera_timeout_s, 1e-6, 1e6);
   require_in_range(p + "ramp_time_s", ramp_time_s, 1e-6, 10.0);
   require_in_range(p + "stop_velocity_m_per_s", stop_velocity_m_per_s, 1e-12, 10.0);
@@ -186,8 +188,12 @@ double Supervisor::step(const SupervisorInput& in) {
   }
   if (!std::isfinite(in.u_n)) fault(SupervisorReason::kCommandInvalid, in.u_n, 0.0);
   // A hard fault condition (the following errors are judged while running
-  // only: the safe stop leaves the reference behind, and a reset replans).
+  // only: the safe stop leaves the reference behind, and a reset replans;
+  // an implausible offset is cured by the reset, which acquires it afresh).
   fault_now_ = f != SupervisorReason::kNone;
+  if (running && std::fabs(in.offset_m) > p_.offset_max_m) {
+    fault(SupervisorReason::kOffsetImplausible, in.offset_m, p_.offset_max_m);
+  }
   const double fe = in.z_hat_m - in.r_m;
   const double efe = in.encoder_m + in.die_nominal_m - in.r_m;
   if (running) {

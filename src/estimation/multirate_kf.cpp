@@ -162,6 +162,7 @@ void MultiRateKalmanFilter::init(const EstimatorParams& params, const Vec& x0) {
   last_fusion_arrival_tick_ = -1;
   pending_reopen_m2_ = 0.0;
   pending_new_die_ = false;
+  pending_reacquire_ = false;
   encoder_offset_m_ = 0.0;
   literal_correction_m_ = 0.0;
   reset_change_detector();
@@ -194,6 +195,8 @@ void MultiRateKalmanFilter::push_vision(const VisionSample& sample) {
 }
 
 void MultiRateKalmanFilter::start_new_die() { pending_new_die_ = true; }
+
+void MultiRateKalmanFilter::reacquire_offset() { pending_reacquire_ = true; }
 
 void MultiRateKalmanFilter::predict(Vec& x, Mat& P, double u, double reopen_m2) const {
   x = F_ * x + G_ * u;
@@ -240,6 +243,19 @@ void MultiRateKalmanFilter::tick(double u_prev_n, double z_encoder_m) {
     P_(2, 2) += reopen;
   } else {
     predict(x_, P_, u_prev_n, reopen);
+  }
+  if (pending_reacquire_) {
+    // The offset from scratch, here: frames captured before are stale, so no
+    // re-propagation ever starts before this tick and undoes it.
+    pending_reacquire_ = false;
+    die_epoch_tick_ = k_;
+    if (bias_modelled()) {
+      x_(2) = 0.0;
+      P_.row(2).setZero();
+      P_.col(2).setZero();
+      P_(2, 2) = p_.initial_bias_sigma_m * p_.initial_bias_sigma_m;
+    }
+    reset_change_detector();
   }
 
   Entry& e = entry(k_);

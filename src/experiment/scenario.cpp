@@ -88,6 +88,9 @@ void Scenario::validate() const {
   localizer.validate("localizer");
   require_positive("localizer.sigma_um", localizer_sigma_m);
   estimator.validate("estimator");
+  require(supervisor.offset_max_m < 0.5 * pitch_m, "supervisor.offset_max_um",
+          std::round(supervisor.offset_max_m * 1e12) / 1e6,
+          "must be < half the pitch = " + format_value(0.5 * pitch_m * 1e6) + " um (a die that far off is its neighbour)");
   // A die further off than half a pitch is indistinguishable from its
   // neighbour: the slip detector must not follow the camera onto it.
   require(estimator.slip_max_m < 0.5 * pitch_m, "estimator.slip_max_um", std::round(estimator.slip_max_m * 1e12) / 1e6,
@@ -328,6 +331,7 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
     su.nis_degraded = sv.number("nis_degraded", su.nis_degraded, 1.0, 1e-6, 1e9);
     su.nis_fault = sv.number("nis_fault", su.nis_fault, 1.0, 1e-6, 1e9);
     su.sigma_max_m = sv.number("sigma_max_um", su.sigma_max_m, 1e-6, 1e-6, 1e6);
+    su.offset_max_m = sv.number("offset_max_um", su.offset_max_m, 1e-6, 1e-3, 1e6);
     su.camera_timeout_s = sv.number("camera_timeout_ms", su.camera_timeout_s, 1e-3, 1e-3, 1e9);
     {
       const std::string stop = sv.text("safe_stop", to_string(su.safe_stop));

@@ -55,6 +55,7 @@ enum class SupervisorReason : std::uint8_t {
   kEncoderJump,            //!< a sequence gap > max_encoder_gap_ticks (or backwards)
   kEstimatorDiverged,      //!< non-finite estimate, or the NIS window mean > nis_fault
   kCommandInvalid,         //!< the computed command is non-finite
+  kOffsetImplausible,      //!< |estimated die offset| > offset_max_m: the camera is on another die
   // Degradations (clear by themselves).
   kCameraStale,            //!< no frame fused for camera_timeout_s
   kNisHigh,                //!< NIS window mean > nis_degraded
@@ -87,6 +88,9 @@ struct SupervisorParams {
   double nis_degraded = 4.0;                     //!< NIS window mean for degraded (chi2(1) mean is 1), > 0
   double nis_fault = 50.0;                       //!< NIS window mean for a fault, >= nis_degraded
   double sigma_max_m = 20e-6;                    //!< offset sigma for degraded [m], > 0
+  //! An estimated die offset beyond this is a fault: no die sits that far
+  //! from its place; the camera follows another die (a neighbour) [m], > 0.
+  double offset_max_m = 100e-6;
   double camera_timeout_s = 0.05;                //!< no fused frame for this long: degraded [s], > 0
   SafeStopMode safe_stop = SafeStopMode::kHold;  //!< when the encoder is trusted (see above)
   double ramp_time_s = 0.01;                     //!< ramp to zero force [s], > 0

@@ -186,6 +186,11 @@ class MultiRateKalmanFilter {
   //! earlier are rejected as stale.
   void start_new_die();
 
+  //! Real-time safe.  Forget the die's offset: from the next tick on it is
+  //! acquired afresh (mean 0, initial_bias_sigma_m), and earlier frames are
+  //! stale.  After the camera followed another die (an operator's reset).
+  void reacquire_offset();
+
   //! Real-time safe.  One base-rate step: predict with the input applied over
   //! the previous period (ignored on the first tick), encoder update
   //! (z_encoder_m NaN = missing sample), then every queued vision sample.
@@ -260,6 +265,7 @@ class MultiRateKalmanFilter {
   std::int64_t last_fusion_arrival_tick_ = -1;  //!< Larsen: tick of the last vision fusion
   double pending_reopen_m2_ = 0.0;
   bool pending_new_die_ = false;
+  bool pending_reacquire_ = false;
   double encoder_offset_m_ = 0.0;     //!< threshold (persistent) offset o
   double literal_correction_m_ = 0.0; //!< threshold_literal: b_k for this tick only
   double cusum_pos_ = 0.0, cusum_neg_ = 0.0;
