@@ -58,13 +58,15 @@ add_library(poi_motion_core
   src/learning/rbf_ilc.cpp
   src/learning/norm_optimal_ilc.cpp
   src/learning/poi_learning.cpp
+  src/rt/realtime_loop.cpp
 )
 add_library(poi_motion::core ALIAS poi_motion_core)
 target_compile_features(poi_motion_core PUBLIC cxx_std_17)
 target_include_directories(poi_motion_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:include>)
-target_link_libraries(poi_motion_core PUBLIC Eigen3::Eigen ${OpenCV_LIBS} PRIVATE yaml-cpp)
+find_package(Threads REQUIRED)
+target_link_libraries(poi_motion_core PUBLIC Eigen3::Eigen ${OpenCV_LIBS} Threads::Threads PRIVATE yaml-cpp)
 target_include_directories(poi_motion_core SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 target_compile_options(poi_motion_core PRIVATE ${POI_MOTION_WARNINGS})
 set_target_properties(poi_motion_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
@@ -139,6 +141,11 @@ target_compile_options(poi_run PRIVATE ${POI_MOTION_WARNINGS})
 # Executables live in lib/poi_motion, the core library in lib: runnable
 # without sourcing the workspace.
 set_target_properties(poi_run PROPERTIES INSTALL_RPATH "$ORIGIN/..")
+# The whole loop in wall-clock real time on the synthetic machine (issue 13).
+add_executable(poi_rt_loop src/apps/poi_rt_loop.cpp)
+target_link_libraries(poi_rt_loop PRIVATE poi_motion::sim)
+target_compile_options(poi_rt_loop PRIVATE ${POI_MOTION_WARNINGS})
+set_target_properties(poi_rt_loop PROPERTIES INSTALL_RPATH "$ORIGIN/..")
 # The slip detector's Monte Carlo study (issue 12).
 add_executable(poi_slip_study src/apps/poi_slip_study.cpp)
 target_link_libraries(poi_slip_study PRIVATE poi_motion::sim)
@@ -148,7 +155,7 @@ set_target_properties(poi_slip_study PROPERTIES INSTALL_RPATH "$ORIGIN/..")
 install(TARGETS poi_motion_core poi_motion_sim
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION})
-install(TARGETS poi_run poi_slip_study RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+install(TARGETS poi_run poi_slip_study poi_rt_loop RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 install(DIRECTORY include/poi_motion/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
 install(DIRECTORY config/ DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION}/config)
 
@@ -178,6 +185,7 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
   poi_add_gtest(test_scenario test/test_scenario.cpp)
   poi_add_gtest(test_closed_loop test/test_closed_loop.cpp)
   poi_add_gtest(test_slip_study test/test_slip_study.cpp)
+  poi_add_gtest(test_realtime test/test_realtime.cpp)
   poi_add_gtest(test_tick_allocations test/test_tick_allocations.cpp)
   poi_add_gtest(test_ode_table test/test_ode_table.cpp)
   poi_add_gtest(test_camera test/test_camera.cpp)

@@ -1,0 +1,212 @@
+// poi_rt_loop: the whole loop in one process, in wall-clock real time, on
+// the synthetic machine: how a user checks the controller on a target
+// computer before connecting hardware (issue 13).
+//
+//   poi_rt_loop [scenario.yaml] [--periods N] [--priority P] [--cpu C]
+//               [--no-mlock] [--seed S] [--json]
+//
+// Every 125 us tick on the real-time loop (rt/realtime_loop.hpp: absolute
+// deadlines, SCHED_FIFO when granted): the machine's sensors are read, the
+// controller ticks, the command is applied.  The scenario repeats until N
+// ticks have run (default: the scenario once).  Prints what the operating
+// system granted, the wake-up lateness (p50 / p99 / p99.9 / max), the misses
+// (ticks woken more than one period late) and the dies' SSE / MAE / ST
+// (computed after the loop, from arrays filled in it).
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+#include <vector>
+
+#include "poi_motion/control/poi_controller.hpp"
+#include "poi_motion/experiment/metrics.hpp"
+#include "poi_motion/experiment/scenario.hpp"
+#include "poi_motion/experiment/simulated_machine.hpp"
+#include "poi_motion/rt/realtime_loop.hpp"
+#include "poi_motion/sim/lockstep.hpp"
+#include "poi_motion/validation.hpp"
+
+using namespace poi_motion;
+
+namespace {
+
+struct Frame {
+  double capture_s;
+  double position_m;
+};
+
+//! The loop's state: built before the loop, touched only by it.
+struct Loop {
+  const Scenario& sc;
+  SimulatedMachine machine;
+  PoiController ctl;
+  ReleaseQueue<Frame> pending{256};
+  cv::Mat frame;  // unused on the synthetic machine
+  std::int64_t ticks_per_run;
+  std::vector<double> z_true, z_hat;  // per tick of the whole loop, preallocated
+  std::uint64_t seed;
+  std::int64_t run_start = 0;
+
+  Loop(const Scenario& s, std::uint64_t seed_in, std::uint64_t periods)
+      : sc(s), machine(s, seed_in), ctl(s.controller_params()), ticks_per_run(s.total_ticks()), seed(seed_in) {
+    z_true.assign(periods, 0.0);
+    z_hat.assign(periods, 0.0);
+    ctl.start_job(sc.die_nominals_m());
+  }
+
+  // One tick of the machine and the controller (run_closed_loop's, in real time).
+  void tick(std::uint64_t k_total) {
+    const std::int64_t k = static_cast<std::int64_t>(k_total) - run_start;
+    machine.begin_tick(k);
+    const double t = machine.time_s();
+    const Capture cap = machine.capture(ctl.roi_request_m(), frame);
+    if (cap.captured) pending.push(cap.release_tick, {t, cap.synthetic_m});
+    pending.release(k, [&](const Frame& f) { ctl.push_measurement(f.capture_s, f.position_m); });
+    const double u = ctl.tick(machine.encoder());
+    z_true[k_total] = machine.die_position_m(machine.die(), t);
+    z_hat[k_total] = ctl.z_hat_m();
+    machine.apply_force(u);
+  }
+};
+
+bool step(void* ctx, std::uint64_t k, double) {
+  static_cast<Loop*>(ctx)->tick(k);
+  return true;
+}
+
+void usage() {
+  std::fprintf(stderr,
+               "usage: poi_rt_loop [scenario.yaml] [--periods N] [--priority P] [--cpu C] [--no-mlock] [--seed S] "
+               "[--json]\n");
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string path = "config/scenario1_hv1.yaml";
+  RealtimeOptions ro;
+  long long periods = -1, seed = 1;
+  bool json = false;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto need = [&]() -> std::string {
+      if (i + 1 >= argc) {
+        std::fprintf(stderr, "poi_rt_loop: %s needs a value\n", a.c_str());
+        std::exit(2);
+      }
+      return argv[++i];
+    };
+    try {
+      if (a == "--periods") {
+        periods = std::stoll(need());
+        require(periods >= 1 && periods <= 100000000, "--periods", static_cast<double>(periods), "must lie in [1, 1e8]");
+      } else if (a == "--priority") {
+        ro.priority = std::stoi(need());
+      } else if (a == "--cpu") {
+        ro.cpu = std::stoi(need());
+      } else if (a == "--no-mlock") {
+        ro.lock_memory = false;
+      } else if (a == "--seed") {
+        seed = std::stoll(need());
+        require(seed >= 0, "--seed", static_cast<double>(seed), "must be >= 0");
+      } else if (a == "--json") {
+        json = true;
+      } else if (a == "-h" || a == "--help") {
+        usage();
+        return 0;
+      } else if (!a.empty() && a[0] == '-') {
+        std::fprintf(stderr, "poi_rt_loop: unknown option '%s'\n", a.c_str());
+        usage();
+        return 2;
+      } else {
+        path = a;
+      }
+      ro.validate("--");
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "poi_rt_loop: bad value for %s: %s\n", a.c_str(), e.what());
+      return 2;
+    }
+  }
+  try {
+    Scenario sc = load_scenario(path);
+    if (sc.machine != Machine::kSynthetic) {
+      std::fprintf(stderr, "poi_rt_loop: %s: only the synthetic machine runs here (the full machine's camera "
+                   "belongs on a thread of its own)\n", path.c_str());
+      return 2;
+    }
+    ro.period_s = sc.h_encoder_s;
+    const std::uint64_t runs_ticks = static_cast<std::uint64_t>(sc.total_ticks());
+    ro.periods = periods > 0 ? static_cast<std::uint64_t>(periods) : runs_ticks;
+    ro.periods = std::max<std::uint64_t>(1, ro.periods / runs_ticks) * runs_ticks;  // whole runs
+    // The scenario repeats: a fresh machine and controller per run would
+    // allocate in the loop, so one long job of many runs' dies instead.
+    Scenario job = sc;
+    const std::uint64_t repeats = ro.periods / runs_ticks;
+    job.offsets_m.clear();
+    job.seed_table = SeedTable{};
+    // Forwards, then backwards: the wafer's streets stay as the scenario has them.
+    for (std::uint64_t r = 0; r < repeats; ++r) {
+      if (r % 2 == 0) job.offsets_m.insert(job.offsets_m.end(), sc.offsets_m.begin(), sc.offsets_m.end());
+      else job.offsets_m.insert(job.offsets_m.end(), sc.offsets_m.rbegin(), sc.offsets_m.rend());
+    }
+    job.validate();
+    Loop looped(job, static_cast<std::uint64_t>(seed), ro.periods);
+    RealtimeLoop rt(ro);
+    const RealtimeGrant g = rt.run(&step, &looped);
+
+    // Die metrics, after the loop.
+    const int n = sc.ticks_per_iteration();
+    std::vector<DieMetrics> dies;
+    std::vector<double> zt(static_cast<std::size_t>(n)), zh(static_cast<std::size_t>(n));
+    const std::size_t n_dies = job.offsets_m.size();
+    for (std::size_t d = 0; d < n_dies && (d + 1) * n <= rt.ticks(); ++d) {
+      for (int k = 0; k < n; ++k) {
+        zt[static_cast<std::size_t>(k)] = looped.z_true[d * n + static_cast<std::size_t>(k)];
+        zh[static_cast<std::size_t>(k)] = looped.z_hat[d * n + static_cast<std::size_t>(k)];
+      }
+      const double end = (d + 1) * n < looped.z_true.size() ? looped.z_true[(d + 1) * n - 1] : zt.back();
+      DieMetrics m = compute_die_metrics(zt, zh, end, sc.target_m, sc.h_encoder_s);
+      m.die = static_cast<int>(d + 1);
+      m.offset_m = job.offsets_m[d];
+      dies.push_back(m);
+    }
+    std::vector<double> sse, st;
+    int never = 0;
+    for (const DieMetrics& m : dies) {
+      sse.push_back(m.sse_m);
+      if (std::isnan(m.st_s)) ++never; else st.push_back(m.st_s);
+    }
+    const LatencyHistogram& h = rt.lateness();
+    const double us = 1e6;
+    if (json) {
+      std::printf("{\"ticks\": %llu, \"period_us\": %.3f, \"fifo\": %s, \"priority\": %d, \"affinity\": %s, "
+                  "\"mlock\": %s, \"p50_us\": %.1f, \"p99_us\": %.1f, \"p999_us\": %.1f, \"max_us\": %.1f, "
+                  "\"misses\": %llu, \"max_step_us\": %.1f, \"dies\": %zu, \"dies_never_settled\": %d, "
+                  "\"sse_max_um\": %.4f, \"notes\": \"%s\"}\n",
+                  static_cast<unsigned long long>(rt.ticks()), ro.period_s * us, g.fifo ? "true" : "false", ro.priority,
+                  g.affinity ? "true" : "false", g.memory_locked ? "true" : "false", h.percentile_s(50) * us,
+                  h.percentile_s(99) * us, h.percentile_s(99.9) * us, h.max_s() * us,
+                  static_cast<unsigned long long>(rt.misses()), rt.max_step_s() * us, dies.size(), never,
+                  sse.empty() ? 0.0 : *std::max_element(sse.begin(), sse.end()) * us, g.notes.c_str());
+    } else {
+      std::printf("poi_rt_loop: %s, %llu ticks of %.0f us (%llu runs of %zu dies)\n", sc.name.c_str(),
+                  static_cast<unsigned long long>(rt.ticks()), ro.period_s * us,
+                  static_cast<unsigned long long>(repeats), sc.offsets_m.size());
+      std::printf("granted: SCHED_FIFO %s (priority %d), CPU pinning %s, mlockall %s%s%s\n", g.fifo ? "yes" : "no",
+                  ro.priority, ro.cpu < 0 ? "not asked" : (g.affinity ? "yes" : "no"),
+                  g.memory_locked ? "yes" : "no", g.notes.empty() ? "" : "; ", g.notes.c_str());
+      std::printf("lateness: p50 %.1f us, p99 %.1f us, p99.9 %.1f us, max %.1f us; misses (> one period late) "
+                  "%llu of %llu; longest tick %.1f us\n",
+                  h.percentile_s(50) * us, h.percentile_s(99) * us, h.percentile_s(99.9) * us, h.max_s() * us,
+                  static_cast<unsigned long long>(rt.misses()), static_cast<unsigned long long>(rt.ticks()),
+                  rt.max_step_s() * us);
+      std::printf("dies: %zu, never settled %d, SSE max %.3f um\n", dies.size(), never,
+                  sse.empty() ? 0.0 : *std::max_element(sse.begin(), sse.end()) * us);
+    }
+    return 0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "poi_rt_loop: %s\n", e.what());
+    return 2;
+  }
+}
