@@ -131,7 +131,7 @@ install(TARGETS poi_motion_ros
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION})
 install(FILES nodelet_plugins.xml DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
 install(DIRECTORY launch/ DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION}/launch)
-install(PROGRAMS scripts/run_launch.py scripts/send_job.py scripts/example_machine_driver.py scripts/learning_evaluator.py scripts/bench_ros_loop.py DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+install(PROGRAMS scripts/run_launch.py scripts/send_job.py scripts/example_machine_driver.py scripts/learning_evaluator.py scripts/bench_ros_loop.py scripts/bench_realtime.py DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 install(FILES scripts/poi_motion_msgs.py DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 
 # Single-process closed-loop runner.
