@@ -42,6 +42,7 @@
       <param name="task" value="$(arg task)"/>
       <param name="trials" value="$(arg trials)"/>
       <param name="learn" value="$(arg learn)"/>
+      <param name="error" type="str" value="$(arg error)"/>
     </node>
     <node if="$(arg learn)" pkg="nodelet" type="nodelet" name="rbf_ilc" args="load poi_motion/RbfIlcNodelet poi_manager --no-bond"
           output="screen" required="true">
@@ -68,6 +69,7 @@
       <param name="task" value="$(arg task)"/>
       <param name="trials" value="$(arg trials)"/>
       <param name="learn" value="$(arg learn)"/>
+      <param name="error" type="str" value="$(arg error)"/>
     </node>
     <node if="$(arg learn)" pkg="poi_motion" type="rbf_ilc_node" name="rbf_ilc" output="screen" required="true">
       <param name="setup_file" value="$(arg setup)"/>

@@ -16,7 +16,8 @@
 //               /diagnostics        diagnostic_msgs/DiagnosticArray "poi_motion wirebonder_sim" after
 //                                   each trial: ticks, stale and non-finite commands
 //   subscribes  command             poi_motion/ForceCommand the controller's force for tick k
-//               controller/trial    poi_motion/LearningTask the controller begins trial j at tick k0:
+//               controller/trial    poi_motion/LearningTask the controller begins trial j at tick k0
+//                                   (the machine's next tick, or up to 10^5 ticks later: it idles to k0):
 //                                   the simulator starts it from rest (the seed's protocol: the
 //                                   machine homed between trials) with the noise seed
 //                                   flexible_trial_seed(seed, j) and publishes its first encoder

@@ -21,6 +21,8 @@ namespace {
 constexpr std::size_t kQueue = 1000;
 constexpr double kStartPollS = 0.01;
 constexpr double kShutdownGraceS = 0.5;
+// How far after the machine's next tick an announced trial may begin (ticks).
+constexpr std::uint64_t kMaxTrialLead = 100000;
 // The longest trial the simulator takes (ticks): 10^7 at 8 kHz is 21 min.
 constexpr std::uint64_t kMaxSamples = 10000000;
 
@@ -162,8 +164,11 @@ void WirebonderSimRos::on_task(const poi_motion::LearningTask::ConstPtr& msg) {
     } else if (msg->trials < 1 || msg->trial >= msg->trials) {
       why = "trial = " + std::to_string(msg->trial) + " of trials = " + std::to_string(msg->trials) +
             " (accepted: trial < trials)";
-    } else if (msg->tick != next_tick_ && !in_trial_) {
-      why = "tick = " + std::to_string(msg->tick) + " (the machine's next tick is " + std::to_string(next_tick_) + ")";
+    } else if (!in_trial_ && (msg->tick < next_tick_ || msg->tick - next_tick_ > kMaxTrialLead)) {
+      // A trial may begin a little after the machine's next tick (the controller
+      // took samples between trials, a forged one among them): the machine idles to it.
+      why = "tick = " + std::to_string(msg->tick) + " (accepted: the machine's next tick " + std::to_string(next_tick_) +
+            " to " + std::to_string(kMaxTrialLead) + " ticks later)";
     }
     if (in_trial_ && why.empty()) {
       why = "trial " + std::to_string(task_.trial) + " is still running";
