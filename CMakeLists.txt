@@ -243,6 +243,8 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
   add_rostest(test/attack_fields.test DEPENDENCIES table_sim_node controller_node evaluator_node poi_motion_ros)
   add_rostest(test/attack_lifecycle.test DEPENDENCIES table_sim_node vision_node controller_node evaluator_node
               bag_recorder_node poi_motion_ros)
+  add_rostest(test/attack_learning.test DEPENDENCIES wirebonder_sim_node trial_controller_node rbf_ilc_node
+              poi_motion_ros)
   add_rostest(test/vision_sigkill.test DEPENDENCIES table_sim_node vision_node controller_node evaluator_node poi_motion_ros)
   add_rostest(test/bad_param.test ARGS bin_dir:=${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}
               DEPENDENCIES table_sim_node vision_node controller_node bag_recorder_node wirebonder_sim_node

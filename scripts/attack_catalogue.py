@@ -40,7 +40,7 @@ EXISTING = [
     ("bad_param", "bad_param.test", "a missing or bad parameter of each of the 7 components (nodes, nodelets)",
      "each refuses to start naming the parameter, the value and the range", False),
 ]
-SUITES = ["attack_fields", "attack_lifecycle"]
+SUITES = ["attack_fields", "attack_lifecycle", "attack_learning"]
 
 
 def rostest_cmd(test, args):
@@ -68,7 +68,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--full", action="store_true", help="every case, and the existing rostests it refers to")
     ap.add_argument("--quick", action="store_true", help="the CI form (default)")
-    ap.add_argument("--suite", action="append", help="only this suite (attack_fields, attack_lifecycle, or an "
+    ap.add_argument("--suite", action="append", help="only this suite (attack_fields, attack_lifecycle, attack_learning, or an "
                                                      "existing one: attack, vision_sigkill, ...)")
     ap.add_argument("--width", type=int, default=0, help="wrap the columns at this width (0: one line a case)")
     a = ap.parse_args()
