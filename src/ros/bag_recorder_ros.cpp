@@ -102,7 +102,9 @@ void BagRecorderRos::on_message(const std::string& topic,
     }
     ++counts_[topic];
     ++total_;
-    last_message_ = ros::WallTime::now();
+    // The run is quiet when its data stops; /diagnostics goes on (wall-time
+    // timers of several nodes, this one's own) and would keep it open.
+    if (topic != "/diagnostics") last_message_ = ros::WallTime::now();
     if (topic == summary_topic_) {
       const topic_tools::ShapeShifter& m = *ev.getConstMessage();
       if (m.getDataType() == ros::message_traits::datatype<poi_motion::TrialSummary>()) {
