@@ -210,6 +210,9 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
             $<TARGET_FILE:poi_motion_core>)
   # run_launch.py: the scripts' roslaunch fails when a node crashed or the run stopped short.
   add_test(NAME test_run_launch COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_run_launch.py)
+  # poi_rt_loop (issue 13): a short wall-clock run scores every die from its lock-free telemetry.
+  add_test(NAME test_rt_loop COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_rt_loop.py
+           $<TARGET_FILE:poi_rt_loop> ${CMAKE_CURRENT_SOURCE_DIR}/config/scenario1_hv1.yaml)
   # Network isolation (issue 12): a launch through run_launch.py listens in a namespace of its own, unreachable
   # from outside it; POI_MOTION_NETWORK=host, the control, is reachable.
   add_test(NAME test_network_isolation

@@ -2,20 +2,27 @@
 // the synthetic machine: how a user checks the controller on a target
 // computer before connecting hardware (issue 13).
 //
-//   poi_rt_loop [scenario.yaml] [--periods N] [--priority P] [--cpu C]
-//               [--no-mlock] [--seed S] [--json]
+//   poi_rt_loop [scenario.yaml] [--periods N | --seconds S] [--priority P]
+//               [--cpu C] [--no-mlock] [--seed S] [--json]
 //
 // Every 125 us tick on the real-time loop (rt/realtime_loop.hpp: absolute
 // deadlines, SCHED_FIFO when granted): the machine's sensors are read, the
 // controller ticks, the command is applied.  The scenario repeats until N
 // ticks have run (default: the scenario once).  Prints what the operating
 // system granted, the wake-up lateness (p50 / p99 / p99.9 / max), the misses
-// (ticks woken more than one period late) and the dies' SSE / MAE / ST
-// (computed after the loop, from arrays filled in it).
+// (ticks woken more than one period late) and the dies' SSE / MAE / ST,
+// scored by a non-real-time thread from the telemetry each tick pushes into
+// a lock-free queue (a full queue drops and counts, never blocks), and the
+// process's memory (VmRSS) over the run.
 #include <algorithm>
+#include <atomic>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <fstream>
+#include <sstream>
+#include <thread>
 #include <string>
 #include <vector>
 
@@ -24,6 +31,7 @@
 #include "poi_motion/experiment/scenario.hpp"
 #include "poi_motion/experiment/simulated_machine.hpp"
 #include "poi_motion/rt/realtime_loop.hpp"
+#include "poi_motion/rt/spsc_queue.hpp"
 #include "poi_motion/sim/lockstep.hpp"
 #include "poi_motion/validation.hpp"
 
@@ -36,6 +44,12 @@ struct Frame {
   double position_m;
 };
 
+//! What leaves the loop every tick, through a lock-free queue.
+struct Telemetry {
+  std::uint64_t k;
+  double z_true_m, z_hat_m;
+};
+
 //! The loop's state: built before the loop, touched only by it.
 struct Loop {
   const Scenario& sc;
@@ -43,15 +57,10 @@ struct Loop {
   PoiController ctl;
   ReleaseQueue<Frame> pending{256};
   cv::Mat frame;  // unused on the synthetic machine
-  std::int64_t ticks_per_run;
-  std::vector<double> z_true, z_hat;  // per tick of the whole loop, preallocated
-  std::uint64_t seed;
+  SpscQueue<Telemetry> telemetry{1 << 16};
   std::int64_t run_start = 0;
 
-  Loop(const Scenario& s, std::uint64_t seed_in, std::uint64_t periods)
-      : sc(s), machine(s, seed_in), ctl(s.controller_params()), ticks_per_run(s.total_ticks()), seed(seed_in) {
-    z_true.assign(periods, 0.0);
-    z_hat.assign(periods, 0.0);
+  Loop(const Scenario& s, std::uint64_t seed_in) : sc(s), machine(s, seed_in), ctl(s.controller_params()) {
     ctl.start_job(sc.die_nominals_m());
   }
 
@@ -64,11 +73,20 @@ struct Loop {
     if (cap.captured) pending.push(cap.release_tick, {t, cap.synthetic_m});
     pending.release(k, [&](const Frame& f) { ctl.push_measurement(f.capture_s, f.position_m); });
     const double u = ctl.tick(machine.encoder());
-    z_true[k_total] = machine.die_position_m(machine.die(), t);
-    z_hat[k_total] = ctl.z_hat_m();
+    telemetry.push({k_total, machine.die_position_m(machine.die(), t), ctl.z_hat_m()});  // full: counted, dropped
     machine.apply_force(u);
   }
 };
+
+//! Resident set size [kB] (VmRSS), 0 if unknown.
+long rss_kb() {
+  std::ifstream f("/proc/self/status");
+  std::string line;
+  while (std::getline(f, line)) {
+    if (line.rfind("VmRSS:", 0) == 0) return std::atol(line.c_str() + 6);
+  }
+  return 0;
+}
 
 bool step(void* ctx, std::uint64_t k, double) {
   static_cast<Loop*>(ctx)->tick(k);
@@ -77,7 +95,7 @@ bool step(void* ctx, std::uint64_t k, double) {
 
 void usage() {
   std::fprintf(stderr,
-               "usage: poi_rt_loop [scenario.yaml] [--periods N] [--priority P] [--cpu C] [--no-mlock] [--seed S] "
+               "usage: poi_rt_loop [scenario.yaml] [--periods N | --seconds S] [--priority P] [--cpu C] [--no-mlock] [--seed S] "
                "[--json]\n");
 }
 
@@ -87,6 +105,7 @@ int main(int argc, char** argv) {
   std::string path = "config/scenario1_hv1.yaml";
   RealtimeOptions ro;
   long long periods = -1, seed = 1;
+  double seconds = -1.0;
   bool json = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -101,6 +120,9 @@ int main(int argc, char** argv) {
       if (a == "--periods") {
         periods = std::stoll(need());
         require(periods >= 1 && periods <= 100000000, "--periods", static_cast<double>(periods), "must lie in [1, 1e8]");
+      } else if (a == "--seconds") {
+        seconds = std::stod(need());
+        require_in_range("--seconds", seconds, 1e-3, 86400.0);
       } else if (a == "--priority") {
         ro.priority = std::stoi(need());
       } else if (a == "--cpu") {
@@ -137,6 +159,7 @@ int main(int argc, char** argv) {
     }
     ro.period_s = sc.h_encoder_s;
     const std::uint64_t runs_ticks = static_cast<std::uint64_t>(sc.total_ticks());
+    if (seconds > 0.0) periods = std::llround(seconds / sc.h_encoder_s);
     ro.periods = periods > 0 ? static_cast<std::uint64_t>(periods) : runs_ticks;
     ro.periods = std::max<std::uint64_t>(1, ro.periods / runs_ticks) * runs_ticks;  // whole runs
     // The scenario repeats: a fresh machine and controller per run would
@@ -151,31 +174,57 @@ int main(int argc, char** argv) {
       else job.offsets_m.insert(job.offsets_m.end(), sc.offsets_m.rbegin(), sc.offsets_m.rend());
     }
     job.validate();
-    Loop looped(job, static_cast<std::uint64_t>(seed), ro.periods);
-    RealtimeLoop rt(ro);
-    const RealtimeGrant g = rt.run(&step, &looped);
-
-    // Die metrics, after the loop.
+    Loop looped(job, static_cast<std::uint64_t>(seed));
+    // The non-real-time side: drains the telemetry, scores each die as it
+    // ends, samples the memory.
     const int n = sc.ticks_per_iteration();
     std::vector<DieMetrics> dies;
-    std::vector<double> zt(static_cast<std::size_t>(n)), zh(static_cast<std::size_t>(n));
-    const std::size_t n_dies = job.offsets_m.size();
-    for (std::size_t d = 0; d < n_dies && (d + 1) * n <= rt.ticks(); ++d) {
-      for (int k = 0; k < n; ++k) {
-        zt[static_cast<std::size_t>(k)] = looped.z_true[d * n + static_cast<std::size_t>(k)];
-        zh[static_cast<std::size_t>(k)] = looped.z_hat[d * n + static_cast<std::size_t>(k)];
+    std::atomic<bool> loop_done{false};
+    long rss_start_kb = 0, rss_max_kb = 0;
+    std::uint64_t received = 0, gaps = 0;
+    std::thread drain([&] {
+      std::vector<double> zt(static_cast<std::size_t>(n)), zh(static_cast<std::size_t>(n));
+      std::uint64_t expect = 0;
+      // The first sample 2 s in: after mlockall has locked what it will
+      // (the stacks, the allocator's arenas); growth is measured from there.
+      auto next_rss = std::chrono::steady_clock::now() + std::chrono::seconds(2);
+      Telemetry t{};
+      while (true) {
+        if (!looped.telemetry.pop(t)) {
+          if (loop_done.load(std::memory_order_acquire) && looped.telemetry.size() == 0) break;
+          std::this_thread::sleep_for(std::chrono::milliseconds(1));
+          if (std::chrono::steady_clock::now() >= next_rss) {
+            const long r = rss_kb();
+            if (rss_start_kb == 0) rss_start_kb = r;
+            rss_max_kb = std::max(rss_max_kb, r);
+            next_rss += std::chrono::seconds(1);
+          }
+          continue;
+        }
+        if (t.k != expect) ++gaps;  // a sample dropped on the way (queue full)
+        expect = t.k + 1;
+        ++received;
+        const std::size_t kk = static_cast<std::size_t>(t.k % static_cast<std::uint64_t>(n));
+        zt[kk] = t.z_true_m;
+        zh[kk] = t.z_hat_m;
+        if (kk + 1 == static_cast<std::size_t>(n)) {
+          DieMetrics m = compute_die_metrics(zt, zh, zt.back(), sc.target_m, sc.h_encoder_s);
+          m.die = static_cast<int>(dies.size() + 1);
+          m.offset_m = job.offsets_m[dies.size() % job.offsets_m.size()];
+          dies.push_back(m);
+        }
       }
-      const double end = (d + 1) * n < looped.z_true.size() ? looped.z_true[(d + 1) * n - 1] : zt.back();
-      DieMetrics m = compute_die_metrics(zt, zh, end, sc.target_m, sc.h_encoder_s);
-      m.die = static_cast<int>(d + 1);
-      m.offset_m = job.offsets_m[d];
-      dies.push_back(m);
-    }
-    std::vector<double> sse, st;
+    });
+    RealtimeLoop rt(ro);
+    const RealtimeGrant g = rt.run(&step, &looped);
+    loop_done.store(true, std::memory_order_release);
+    drain.join();
+    const long rss_end_kb = rss_kb();
+    std::vector<double> sse;
     int never = 0;
     for (const DieMetrics& m : dies) {
       sse.push_back(m.sse_m);
-      if (std::isnan(m.st_s)) ++never; else st.push_back(m.st_s);
+      if (std::isnan(m.st_s)) ++never;
     }
     const LatencyHistogram& h = rt.lateness();
     const double us = 1e6;
@@ -183,12 +232,15 @@ int main(int argc, char** argv) {
       std::printf("{\"ticks\": %llu, \"period_us\": %.3f, \"fifo\": %s, \"priority\": %d, \"affinity\": %s, "
                   "\"mlock\": %s, \"p50_us\": %.1f, \"p99_us\": %.1f, \"p999_us\": %.1f, \"max_us\": %.1f, "
                   "\"misses\": %llu, \"max_step_us\": %.1f, \"dies\": %zu, \"dies_never_settled\": %d, "
-                  "\"sse_max_um\": %.4f, \"notes\": \"%s\"}\n",
+                  "\"sse_max_um\": %.4f, \"telemetry_dropped\": %llu, \"rss_start_kb\": %ld, \"rss_max_kb\": %ld, "
+                  "\"rss_end_kb\": %ld, \"notes\": \"%s\"}\n",
                   static_cast<unsigned long long>(rt.ticks()), ro.period_s * us, g.fifo ? "true" : "false", ro.priority,
                   g.affinity ? "true" : "false", g.memory_locked ? "true" : "false", h.percentile_s(50) * us,
                   h.percentile_s(99) * us, h.percentile_s(99.9) * us, h.max_s() * us,
                   static_cast<unsigned long long>(rt.misses()), rt.max_step_s() * us, dies.size(), never,
-                  sse.empty() ? 0.0 : *std::max_element(sse.begin(), sse.end()) * us, g.notes.c_str());
+                  sse.empty() ? 0.0 : *std::max_element(sse.begin(), sse.end()) * us,
+                  static_cast<unsigned long long>(looped.telemetry.dropped()), rss_start_kb, rss_max_kb, rss_end_kb,
+                  g.notes.c_str());
     } else {
       std::printf("poi_rt_loop: %s, %llu ticks of %.0f us (%llu runs of %zu dies)\n", sc.name.c_str(),
                   static_cast<unsigned long long>(rt.ticks()), ro.period_s * us,
@@ -203,6 +255,10 @@ int main(int argc, char** argv) {
                   rt.max_step_s() * us);
       std::printf("dies: %zu, never settled %d, SSE max %.3f um\n", dies.size(), never,
                   sse.empty() ? 0.0 : *std::max_element(sse.begin(), sse.end()) * us);
+      std::printf("telemetry: %llu samples through the lock-free queue, %llu dropped (queue full, counted), %llu gaps; "
+                  "memory (VmRSS) %ld kB at the start, %ld kB at most, %ld kB at the end\n",
+                  static_cast<unsigned long long>(received), static_cast<unsigned long long>(looped.telemetry.dropped()),
+                  static_cast<unsigned long long>(gaps), rss_start_kb, rss_max_kb, rss_end_kb);
     }
     return 0;
   } catch (const std::exception& e) {
