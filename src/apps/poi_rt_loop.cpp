@@ -8,7 +8,9 @@
 // Every 125 us tick on the real-time loop (rt/realtime_loop.hpp: absolute
 // deadlines, SCHED_FIFO when granted): the machine's sensors are read, the
 // controller ticks, the command is applied.  The scenario repeats until N
-// ticks have run (default: the scenario once).  Prints what the operating
+// ticks have run (default: the scenario once), each run with a fresh machine
+// and controller (seeds S, S+1, ...) built off the loop while the one before
+// runs; the loop only swaps a pointer at the run boundary.  Prints what the operating
 // system granted, the wake-up lateness (p50 / p99 / p99.9 / max), the misses
 // (ticks woken more than one period late) and the dies' SSE / MAE / ST,
 // scored by a non-real-time thread from the telemetry each tick pushes into
@@ -50,31 +52,53 @@ struct Telemetry {
   double z_true_m, z_hat_m;
 };
 
-//! The loop's state: built before the loop, touched only by it.
-struct Loop {
-  const Scenario& sc;
+//! One run of the scenario: a fresh machine and controller.  Built and freed
+//! by the non-real-time thread; the loop only swaps pointers.
+struct Run {
   SimulatedMachine machine;
   PoiController ctl;
   ReleaseQueue<Frame> pending{256};
   cv::Mat frame;  // unused on the synthetic machine
-  SpscQueue<Telemetry> telemetry{1 << 16};
-  std::int64_t run_start = 0;
-
-  Loop(const Scenario& s, std::uint64_t seed_in) : sc(s), machine(s, seed_in), ctl(s.controller_params()) {
-    ctl.start_job(sc.die_nominals_m());
+  Run(const Scenario& s, std::uint64_t seed) : machine(s, seed), ctl(s.controller_params()) {
+    ctl.start_job(s.die_nominals_m());
   }
+};
+
+//! The loop's side.
+struct Loop {
+  std::int64_t run_ticks;
+  Run* current;                          //!< the run the loop ticks (owned)
+  std::atomic<Run*> next{nullptr};       //!< the next run, built off the loop; taken at a run boundary
+  SpscQueue<Run*> retired{8};            //!< finished runs, freed off the loop
+  SpscQueue<Telemetry> telemetry{1 << 16};
+  std::int64_t k_run = 0;                //!< tick within the current run
+  std::atomic<std::uint64_t> runs_not_ready{0};
+
+  Loop(std::int64_t ticks, Run* first) : run_ticks(ticks), current(first) {}
 
   // One tick of the machine and the controller (run_closed_loop's, in real time).
-  void tick(std::uint64_t k_total) {
-    const std::int64_t k = static_cast<std::int64_t>(k_total) - run_start;
-    machine.begin_tick(k);
-    const double t = machine.time_s();
-    const Capture cap = machine.capture(ctl.roi_request_m(), frame);
-    if (cap.captured) pending.push(cap.release_tick, {t, cap.synthetic_m});
-    pending.release(k, [&](const Frame& f) { ctl.push_measurement(f.capture_s, f.position_m); });
-    const double u = ctl.tick(machine.encoder());
-    telemetry.push({k_total, machine.die_position_m(machine.die(), t), ctl.z_hat_m()});  // full: counted, dropped
-    machine.apply_force(u);
+  bool tick(std::uint64_t k_total) {
+    if (k_run == run_ticks) {
+      Run* n = next.exchange(nullptr, std::memory_order_acq_rel);
+      if (n == nullptr) {  // never seen: the builder has a whole run's time
+        runs_not_ready.fetch_add(1, std::memory_order_relaxed);
+        return false;
+      }
+      if (!retired.push(current)) return false;
+      current = n;
+      k_run = 0;
+    }
+    Run& r = *current;
+    r.machine.begin_tick(k_run);
+    const double t = r.machine.time_s();
+    const Capture cap = r.machine.capture(r.ctl.roi_request_m(), r.frame);
+    if (cap.captured) r.pending.push(cap.release_tick, {t, cap.synthetic_m});
+    r.pending.release(k_run, [&](const Frame& f) { r.ctl.push_measurement(f.capture_s, f.position_m); });
+    const double u = r.ctl.tick(r.machine.encoder());
+    telemetry.push({k_total, r.machine.die_position_m(r.machine.die(), t), r.ctl.z_hat_m()});  // full: counted
+    r.machine.apply_force(u);
+    ++k_run;
+    return true;
   }
 };
 
@@ -88,10 +112,7 @@ long rss_kb() {
   return 0;
 }
 
-bool step(void* ctx, std::uint64_t k, double) {
-  static_cast<Loop*>(ctx)->tick(k);
-  return true;
-}
+bool step(void* ctx, std::uint64_t k, double) { return static_cast<Loop*>(ctx)->tick(k); }
 
 void usage() {
   std::fprintf(stderr,
@@ -162,19 +183,10 @@ int main(int argc, char** argv) {
     if (seconds > 0.0) periods = std::llround(seconds / sc.h_encoder_s);
     ro.periods = periods > 0 ? static_cast<std::uint64_t>(periods) : runs_ticks;
     ro.periods = std::max<std::uint64_t>(1, ro.periods / runs_ticks) * runs_ticks;  // whole runs
-    // The scenario repeats: a fresh machine and controller per run would
-    // allocate in the loop, so one long job of many runs' dies instead.
-    Scenario job = sc;
+    // The scenario repeats, a fresh machine and controller per run (seed,
+    // seed + 1, ...): each is built off the loop while the one before runs.
     const std::uint64_t repeats = ro.periods / runs_ticks;
-    job.offsets_m.clear();
-    job.seed_table = SeedTable{};
-    // Forwards, then backwards: the wafer's streets stay as the scenario has them.
-    for (std::uint64_t r = 0; r < repeats; ++r) {
-      if (r % 2 == 0) job.offsets_m.insert(job.offsets_m.end(), sc.offsets_m.begin(), sc.offsets_m.end());
-      else job.offsets_m.insert(job.offsets_m.end(), sc.offsets_m.rbegin(), sc.offsets_m.rend());
-    }
-    job.validate();
-    Loop looped(job, static_cast<std::uint64_t>(seed));
+    Loop looped(static_cast<std::int64_t>(runs_ticks), new Run(sc, static_cast<std::uint64_t>(seed)));
     // The non-real-time side: drains the telemetry, scores each die as it
     // ends, samples the memory.
     const int n = sc.ticks_per_iteration();
@@ -189,7 +201,14 @@ int main(int argc, char** argv) {
       // (the stacks, the allocator's arenas); growth is measured from there.
       auto next_rss = std::chrono::steady_clock::now() + std::chrono::seconds(2);
       Telemetry t{};
+      std::uint64_t built = 1;
       while (true) {
+        Run* done = nullptr;
+        while (looped.retired.pop(done)) delete done;
+        if (built < repeats && looped.next.load(std::memory_order_acquire) == nullptr) {
+          looped.next.store(new Run(sc, static_cast<std::uint64_t>(seed) + built), std::memory_order_release);
+          ++built;
+        }
         if (!looped.telemetry.pop(t)) {
           if (loop_done.load(std::memory_order_acquire) && looped.telemetry.size() == 0) break;
           std::this_thread::sleep_for(std::chrono::milliseconds(1));
@@ -210,7 +229,7 @@ int main(int argc, char** argv) {
         if (kk + 1 == static_cast<std::size_t>(n)) {
           DieMetrics m = compute_die_metrics(zt, zh, zt.back(), sc.target_m, sc.h_encoder_s);
           m.die = static_cast<int>(dies.size() + 1);
-          m.offset_m = job.offsets_m[dies.size() % job.offsets_m.size()];
+          m.offset_m = sc.offsets_m[dies.size() % sc.offsets_m.size()];
           dies.push_back(m);
         }
       }
@@ -219,6 +238,9 @@ int main(int argc, char** argv) {
     const RealtimeGrant g = rt.run(&step, &looped);
     loop_done.store(true, std::memory_order_release);
     drain.join();
+    delete looped.current;
+    delete looped.next.exchange(nullptr);
+    for (Run* done = nullptr; looped.retired.pop(done);) delete done;
     const long rss_end_kb = rss_kb();
     std::vector<double> sse;
     int never = 0;
@@ -233,14 +255,14 @@ int main(int argc, char** argv) {
                   "\"mlock\": %s, \"p50_us\": %.1f, \"p99_us\": %.1f, \"p999_us\": %.1f, \"max_us\": %.1f, "
                   "\"misses\": %llu, \"max_step_us\": %.1f, \"dies\": %zu, \"dies_never_settled\": %d, "
                   "\"sse_max_um\": %.4f, \"telemetry_dropped\": %llu, \"rss_start_kb\": %ld, \"rss_max_kb\": %ld, "
-                  "\"rss_end_kb\": %ld, \"notes\": \"%s\"}\n",
+                  "\"rss_end_kb\": %ld, \"runs_not_ready\": %llu, \"notes\": \"%s\"}\n",
                   static_cast<unsigned long long>(rt.ticks()), ro.period_s * us, g.fifo ? "true" : "false", ro.priority,
                   g.affinity ? "true" : "false", g.memory_locked ? "true" : "false", h.percentile_s(50) * us,
                   h.percentile_s(99) * us, h.percentile_s(99.9) * us, h.max_s() * us,
                   static_cast<unsigned long long>(rt.misses()), rt.max_step_s() * us, dies.size(), never,
                   sse.empty() ? 0.0 : *std::max_element(sse.begin(), sse.end()) * us,
                   static_cast<unsigned long long>(looped.telemetry.dropped()), rss_start_kb, rss_max_kb, rss_end_kb,
-                  g.notes.c_str());
+                  static_cast<unsigned long long>(looped.runs_not_ready.load()), g.notes.c_str());
     } else {
       std::printf("poi_rt_loop: %s, %llu ticks of %.0f us (%llu runs of %zu dies)\n", sc.name.c_str(),
                   static_cast<unsigned long long>(rt.ticks()), ro.period_s * us,
@@ -259,6 +281,7 @@ int main(int argc, char** argv) {
                   "memory (VmRSS) %ld kB at the start, %ld kB at most, %ld kB at the end\n",
                   static_cast<unsigned long long>(received), static_cast<unsigned long long>(looped.telemetry.dropped()),
                   static_cast<unsigned long long>(gaps), rss_start_kb, rss_max_kb, rss_end_kb);
+      if (looped.runs_not_ready.load() > 0) std::printf("STOPPED: the next run was not built in time\n");
     }
     return 0;
   } catch (const std::exception& e) {
