@@ -180,15 +180,6 @@ class AttackLearning(unittest.TestCase):
             stop("/wirebonder_sim")
             time.sleep(0.05)
 
-        def alive():
-            dead = []
-            for n, pid in pids.items():
-                try:
-                    os.kill(pid, 0)
-                except OSError:
-                    dead.append(n)
-            return dead
-
         def judge(case_id, injected, expected, comp, keys, counted, need, before, obs, passed, extra_ok=True,
                   pending_fix="", waited=False):
             ok_wait = waited or g.wait_diag([comp], 2, 5.0)
@@ -202,22 +193,14 @@ class AttackLearning(unittest.TestCase):
                 passed = False
                 obs.append("UNCOUNTED: %d of %d" % (sum(d.values()), counted))
             if need is not None:
-                n = ac.counter_sum(after, [need[0]]) - ac.counter_sum(before, [need[0]])
+                keys = need[0] if isinstance(need[0], list) else [need[0]]
+                n = ac.counter_sum(after, keys) - ac.counter_sum(before, keys)
                 if n < need[1]:
                     passed = False
                     obs.append("check not reached: %s +%d (< %d)" % (need[0], n, need[1]))
             with lock:
                 mx = max(st["max_y"], st["max_z"])
-            obs.append("max|y|,|z| %.3g mm" % (mx * 1e3))
-            if runaway(mx):
-                passed = False
-                obs.append("RUNAWAY")
-            dead = alive()
-            if dead:
-                passed = False
-                obs.append("ABORT: %s died" % ", ".join(dead))
-            else:
-                obs.append("nodes alive")
+            passed = ac.judge_table_and_nodes(obs, mx, ac.dead_nodes(pids), "max|y|,|z|") and passed
             return cat.add(case_id, injected, expected, "; ".join(obs), passed and extra_ok, pending_fix)
 
         def not_run(case_id, injected, expected, why):
@@ -257,7 +240,9 @@ class AttackLearning(unittest.TestCase):
             return s
 
         MISSING = "run as a missing sample (PID holds), counted; NaN in trial/data: the trial not learned from"
-        REJ = ("encoder samples rejected", 1)
+        # Refused if it came first, stale if the genuine k+1 beat it (the hold
+        # can miss a sample already on its way): counted either way.
+        REJ = (["encoder samples rejected", "encoder stale"], 1)
         for cid, v in (("enc_pos_nan", NAN), ("enc_pos_inf", INF), ("enc_pos_neg_inf", -INF), ("enc_pos_1e300", 1e300),
                        ("enc_pos_1001m", 1001.0)):
             sample_case(cid, "EncoderSample tick k+1 (before the genuine one), position_m %g" % v, MISSING,
@@ -523,9 +508,7 @@ class AttackLearning(unittest.TestCase):
                     ac.fmt_deltas(ac.deltas({}, tc, FF_KEYS + ENC_KEYS + ACC_KEYS +
                                             ["updates refused by the RBF-ILC", "update timeouts", "callback errors"]))),
                 ended and st["done"] == trials and not missing and not runaway(mx) and learned >= 1)
-        cat.write(results_file)
-        fails = cat.failures()
-        self.assertEqual(fails, [], "failing cases:\n" + "\n".join("%s: %s" % (c["id"], c["observed"]) for c in fails))
+        cat.finish(self, results_file)
 
 
 if __name__ == "__main__":
