@@ -59,6 +59,42 @@ class Catalogue:
     def failures(self):
         return [c for c in self.cases if c["result"] != "PASS"]
 
+    def assert_none_failed(self, test):
+        fails = self.failures()
+        test.assertEqual(fails, [], "failing cases:\n" + "\n".join("%s: %s" % (c["id"], c["observed"]) for c in fails))
+
+    def finish(self, test, path):
+        """Writes the cases to path (the checker's ~results_file) and fails the test on any FAIL."""
+        self.write(path)
+        self.assert_none_failed(test)
+
+
+def dead_nodes(pids):
+    """The names in {name: pid} whose process is gone."""
+    dead = []
+    for name, pid in pids.items():
+        try:
+            os.kill(pid, 0)  # a node this checker's launch started
+        except OSError:
+            dead.append(name)
+    return dead
+
+
+def judge_table_and_nodes(obs, max_abs_m, dead, label="max|x|"):
+    """Appends the largest |table| and the nodes' fate to obs; False on a runaway
+    (outside the supervisor's travel window) or a dead node."""
+    ok = True
+    obs.append("%s %.3g mm" % (label, max_abs_m * 1e3))
+    if not max_abs_m < TRAVEL_WINDOW_M:
+        ok = False
+        obs.append("RUNAWAY")
+    if dead:
+        ok = False
+        obs.append("ABORT: %s died" % ", ".join(dead))
+    else:
+        obs.append("nodes alive")
+    return ok
+
 
 class LiveGraph:
     """Subscriptions to what every case is judged by."""

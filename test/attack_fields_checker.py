@@ -254,21 +254,7 @@ class AttackFields(unittest.TestCase):
                 obs.append("supervisor %s" % g.snapshot(CTL)[0].get("supervisor state", "?"))
             with g.lock:
                 mx = g.max_abs_x
-            obs.append("max|x| %.3g mm" % (mx * 1e3))
-            if not mx < ac.TRAVEL_WINDOW_M:
-                passed = False
-                obs.append("RUNAWAY")
-            dead = []
-            for n, pid in pids.items():
-                try:
-                    os.kill(pid, 0)
-                except OSError:
-                    dead.append(n)
-            if dead:
-                passed = False
-                obs.append("ABORT: %s died" % ", ".join(dead))
-            else:
-                obs.append("nodes alive")
+            passed = ac.judge_table_and_nodes(obs, mx, ac.dead_nodes(pids)) and passed
             return cat.add(case_id, injected, expected, "; ".join(obs), passed, pending_fix)
 
         k = lambda: latest["enc"].tick  # noqa: E731
@@ -463,9 +449,7 @@ class AttackFields(unittest.TestCase):
                 "the run ends (sim/evaluation_done), every node alive, |table| < 0.2 m",
                 "ended %s; nodes missing %s; max|x| %.3g mm" % (ended, missing or "none", mx * 1e3),
                 ended and not missing and mx < ac.TRAVEL_WINDOW_M)
-        cat.write(results_file)
-        fails = cat.failures()
-        self.assertEqual(fails, [], "failing cases:\n" + "\n".join("%s: %s" % (c["id"], c["observed"]) for c in fails))
+        cat.finish(self, results_file)
 
 
 if __name__ == "__main__":

@@ -102,8 +102,7 @@ class AttackLifecycle(unittest.TestCase):
                 print("the launches' logs: %s" % self.tmp)  # kept for a failing case
             else:
                 shutil.rmtree(self.tmp, ignore_errors=True)
-        fails = cat.failures()
-        self.assertEqual(fails, [], "failing cases:\n" + "\n".join("%s: %s" % (c["id"], c["observed"]) for c in fails))
+        cat.assert_none_failed(self)
 
     # -- one launch ----------------------------------------------------------
     def launch(self, name, args, kill=None, sig=None, after_ticks=2400, mount_check=None):

@@ -204,21 +204,7 @@ class AttackVision(unittest.TestCase):
                 obs.append("supervisor fault (%s), reset" % ", ".join(sorted(set(seen))))
             with g.lock:
                 mx = g.max_abs_x
-            obs.append("max|x| %.3g mm" % (mx * 1e3))
-            if not mx < ac.TRAVEL_WINDOW_M:
-                passed = False
-                obs.append("RUNAWAY")
-            dead = []
-            for nm, p in pids.items():
-                try:
-                    os.kill(p, 0)
-                except OSError:
-                    dead.append(nm)
-            if dead:
-                passed = False
-                obs.append("ABORT: %s died" % ", ".join(dead))
-            else:
-                obs.append("nodes alive")
+            passed = ac.judge_table_and_nodes(obs, mx, ac.dead_nodes(pids)) and passed
             return cat.add(case_id, injected, expected, "; ".join(obs), passed)
 
         def one(**lie):
@@ -373,9 +359,7 @@ class AttackVision(unittest.TestCase):
                     ended, missing or "none", mx * 1e3, bad,
                     ", ".join("%s %s" % (k, final.get(k, "?")) for k in ("frames", "images received", "callback errors"))),
                 ended and not missing and mx < ac.TRAVEL_WINDOW_M and not bad)
-        cat.write(results_file)
-        fails = cat.failures()
-        self.assertEqual(fails, [], "failing cases:\n" + "\n".join("%s: %s" % (c["id"], c["observed"]) for c in fails))
+        cat.finish(self, results_file)
 
 
 if __name__ == "__main__":
