@@ -20,6 +20,8 @@ import threading
 import time
 import unittest
 
+import yaml
+
 import rospy
 import rostest
 from diagnostic_msgs.msg import DiagnosticArray
@@ -43,6 +45,9 @@ class VisionRespawn(unittest.TestCase):
         rospy.Subscriber("/sim/trial_summary", TrialSummary, self.on_summary, queue_size=1000)
         rospy.Subscriber("/diagnostics", DiagnosticArray, self.on_diag, queue_size=1000)
         self.timeout = rospy.get_param("~timeout_s", 200.0)
+        with open(rospy.get_param("~scenario_file")) as f:
+            sensors = yaml.safe_load(f).get("sensors", {})
+        self.h_encoder_s = sensors.get("h_encoder_ms", 0.125) * 1e-3  # the scenario's default: 8 kHz
         self.t0 = time.time()
 
     def on_summary(self, m):
@@ -94,6 +99,14 @@ class VisionRespawn(unittest.TestCase):
         with self.lock:
             back_at = len(self.rows)
         self.wait_for("the last die", lambda: self.rows and self.rows[-1].last)
+        # The controller's diagnostics of the job's last tick: they come on
+        # another connection than the evaluator's last row, and may come
+        # after it (two dies' frames were missing from the count in one CI
+        # run when the diagnostics of 0.1 s earlier were taken for the end).
+        with self.lock:
+            end_tick = int(round(self.rows[-1].header.stamp.to_sec() / self.h_encoder_s))
+        self.wait_for("the controller's diagnostics of tick %d" % (end_tick - 1),
+                      lambda: int(self.diags[-1][3]["tick"]) + 1 >= end_tick)
         with self.lock:
             rows = list(self.rows)
             fused_end = int(self.diags[-1][3]["frames fused"])
