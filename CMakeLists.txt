@@ -59,6 +59,7 @@ add_library(poi_motion_core
   src/learning/norm_optimal_ilc.cpp
   src/learning/poi_learning.cpp
   src/rt/realtime_loop.cpp
+  src/rt/hardware_interface.cpp
 )
 add_library(poi_motion::core ALIAS poi_motion_core)
 target_compile_features(poi_motion_core PUBLIC cxx_std_17)
@@ -83,6 +84,7 @@ add_library(poi_motion_sim
   src/experiment/closed_loop.cpp
   src/experiment/series.cpp
   src/experiment/simulated_machine.cpp
+  src/experiment/simulated_hardware.cpp
   src/experiment/flexible_trial.cpp
   src/experiment/slip_study.cpp
   src/io/mat_file.cpp
@@ -186,6 +188,7 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
   poi_add_gtest(test_closed_loop test/test_closed_loop.cpp)
   poi_add_gtest(test_slip_study test/test_slip_study.cpp)
   poi_add_gtest(test_realtime test/test_realtime.cpp)
+  poi_add_gtest(test_hardware_interface test/test_hardware_interface.cpp)
   poi_add_gtest(test_tick_allocations test/test_tick_allocations.cpp)
   poi_add_gtest(test_ode_table test/test_ode_table.cpp)
   poi_add_gtest(test_camera test/test_camera.cpp)

@@ -7,12 +7,26 @@
 #include <atomic>
 #include <cstdlib>
 #include <new>
+#include <thread>
+
+// These replacements pair malloc with free; GCC, inlining both into a test
+// body, takes that for a new/delete mismatch.
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
 
 inline std::atomic<bool> g_counting{false};
 inline std::atomic<long> g_allocations{0};
+//! When set, only this thread's allocations count (a loop thread beside
+//! others that may allocate, such as a vision thread).
+inline std::atomic<std::thread::id> g_counted_thread{std::thread::id{}};
+
+inline bool counted_here() {
+  if (!g_counting.load(std::memory_order_relaxed)) return false;
+  const std::thread::id only = g_counted_thread.load(std::memory_order_relaxed);
+  return only == std::thread::id{} || only == std::this_thread::get_id();
+}
 
 void* operator new(std::size_t n) {
-  if (g_counting.load(std::memory_order_relaxed)) g_allocations.fetch_add(1, std::memory_order_relaxed);
+  if (counted_here()) g_allocations.fetch_add(1, std::memory_order_relaxed);
   if (void* p = std::malloc(n ? n : 1)) return p;
   throw std::bad_alloc();
 }

@@ -78,6 +78,16 @@ double SimulatedMachine::accelerometer() {
 }
 
 Capture SimulatedMachine::capture(double roi_request_m, cv::Mat& frame) {
+  const Capture c = capture_scene(roi_request_m);
+  if (c.captured && camera_) {
+    const auto t0 = Clock::now();
+    camera_->render(scene_, c.frame_seed, frame);
+    render_s_ += seconds_since(t0);
+  }
+  return c;
+}
+
+Capture SimulatedMachine::capture_scene(double roi_request_m) {
   Capture c;
   if (k_ % hv_ != 0) return c;
   const double h = sc_.h_encoder_s;
@@ -116,9 +126,7 @@ Capture SimulatedMachine::capture(double roi_request_m, cv::Mat& frame) {
     const double xj = die_position_m(j, t) - c.roi_center_m;
     scene_.push_back({xj - half_blur, xj + half_blur, 0.0});
   }
-  const auto t0 = Clock::now();
-  camera_->render(scene_, rng_vis_, frame);
-  render_s_ += seconds_since(t0);
+  c.frame_seed = camera_->draw_frame_seed(rng_vis_);  // the draws render(scene_, rng_vis_, frame) takes
   return c;
 }
 

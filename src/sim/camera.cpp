@@ -230,10 +230,10 @@ const ZigguratTables& ziggurat_tables() {
 
 class Xoshiro256pp {
  public:
-  //! The state is four draws of rng; without rng (a noise-free frame) the
-  //! stream is unused and the caller's Rng is not touched.
-  explicit Xoshiro256pp(Rng* rng) {
-    for (std::uint64_t& w : s_) w = rng ? rng->next_u64() : 0;
+  //! The state is the frame's seed (four draws of the caller's Rng; zeros
+  //! for a noise-free frame, whose stream is unused).
+  explicit Xoshiro256pp(const CameraRenderer::FrameSeed& seed) {
+    for (std::size_t i = 0; i < 4; ++i) s_[i] = seed[i];
     if ((s_[0] | s_[1] | s_[2] | s_[3]) == 0) s_[0] = 0x9E3779B97F4A7C15ULL;  // the one forbidden state
   }
   std::uint64_t operator()() {
@@ -258,7 +258,7 @@ class Xoshiro256pp {
 //! tail draw further 32-bit words.
 class NormalSource {
  public:
-  explicit NormalSource(Rng* rng) : bits_(rng), t_(ziggurat_tables()) {}
+  explicit NormalSource(const CameraRenderer::FrameSeed& seed) : bits_(seed), t_(ziggurat_tables()) {}
 
   void fill(double* z, int n) {
     int c = 0;
@@ -446,7 +446,19 @@ CameraRenderer::CameraRenderer(const CameraParams& params) : p_(params) {
   (void)ziggurat_tables();  // built here, not in the first frame
 }
 
+CameraRenderer::FrameSeed CameraRenderer::draw_frame_seed(Rng& rng) const {
+  FrameSeed seed{};
+  if (p_.electrons_per_grey > 0.0 || p_.read_noise_grey > 0.0) {
+    for (std::uint64_t& w : seed) w = rng.next_u64();
+  }
+  return seed;
+}
+
 void CameraRenderer::render(const std::vector<SceneDie>& dies, Rng& rng, cv::Mat& out) {
+  render(dies, draw_frame_seed(rng), out);
+}
+
+void CameraRenderer::render(const std::vector<SceneDie>& dies, const FrameSeed& seed, cv::Mat& out) {
   const int w = p_.width_px, h = p_.height_px;
   const std::size_t W = static_cast<std::size_t>(w), H = static_cast<std::size_t>(h);
   out.create(h, w, CV_8UC1);  // no-op when the size and type match
@@ -484,7 +496,7 @@ void CameraRenderer::render(const std::vector<SceneDie>& dies, Rng& rng, cv::Mat
   const bool shot = p_.electrons_per_grey > 0.0;
   const double inv_gain = shot ? 1.0 / p_.electrons_per_grey : 0.0;
   const bool noisy = shot || p_.read_noise_grey > 0.0;
-  NormalSource normal(noisy ? &rng : nullptr);
+  NormalSource normal(seed);
 
   double* acc = coverage_.ptr<double>(0);
   double* z = blurred_.ptr<double>(0);

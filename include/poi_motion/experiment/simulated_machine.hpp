@@ -33,6 +33,7 @@ struct Capture {
   double d_nom_m = 0.0;         //!< its nominal table-frame offset [m]
   double synthetic_m = 0.0;     //!< synthetic machine: the measured die position [m]
   double roi_center_m = 0.0;    //!< full machine: world x of the ROI centre [m]
+  CameraRenderer::FrameSeed frame_seed{};  //!< full machine: the frame's noise (CameraRenderer::render)
 };
 
 class SimulatedMachine {
@@ -54,6 +55,13 @@ class SimulatedMachine {
   //! places the ROI on it (whole pixels).  On the full machine the frame is
   //! rendered into `frame`.
   Capture capture(double roi_request_m, cv::Mat& frame);
+  //! capture() without the rendering: the same draws, and on the full
+  //! machine the scene (scene()) and the frame's seed, for a renderer on
+  //! another thread (CameraRenderer::render(scene, frame_seed, out) gives
+  //! the frame capture() renders, bit for bit).  Real-time safe.
+  Capture capture_scene(double roi_request_m);
+  //! The dies in the ROI at the last capture (ROI frame), full machine.
+  const std::vector<SceneDie>& scene() const { return scene_; }
 
   //! Encoder sample of this tick [m] (noise, quantisation).
   double encoder();

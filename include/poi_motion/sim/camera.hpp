@@ -17,6 +17,8 @@
 // noise, 50 us exposure.
 #pragma once
 
+#include <array>
+#include <cstdint>
 #include <opencv2/core.hpp>
 #include <string>
 #include <vector>
@@ -63,6 +65,14 @@ class CameraRenderer {
   //! the same frame bit for bit; the exposure time enters through the
   //! caller's x_start/x_end.
   void render(const std::vector<SceneDie>& dies, Rng& rng, cv::Mat& out);
+
+  //! The four draws a noisy frame takes from an Rng (zeros, and `rng` not
+  //! touched, for a noise-free camera): drawn where the frame is captured,
+  //! the frame can be rendered later on another thread, bit for bit the
+  //! same as render(dies, rng, out) at the capture.
+  using FrameSeed = std::array<std::uint64_t, 4>;
+  FrameSeed draw_frame_seed(Rng& rng) const;
+  void render(const std::vector<SceneDie>& dies, const FrameSeed& seed, cv::Mat& out);
 
   const CameraParams& params() const { return p_; }
 
