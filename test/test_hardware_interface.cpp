@@ -35,8 +35,7 @@ class Tap final : public HardwareInterface {
   explicit Tap(SimulatedHardware& hw) : hw_(hw) {}
   void read(std::uint64_t k, SensorReadings& out) noexcept override {
     hw_.read(k, out);
-    const SimulatedMachine& m = hw_.machine();
-    z_true_m = m.die_position_m(m.die(), m.time_s());
+    z_true_m = hw_.die_position_at_read_m();
     for (int i = 0; i < out.frames; ++i) frames.push_back({k, out.frame[static_cast<std::size_t>(i)]});
   }
   void write(const ActuatorCommand& cmd) noexcept override { hw_.write(cmd); }

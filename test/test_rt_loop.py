@@ -9,6 +9,7 @@ usage: test_rt_loop.py POI_RT_LOOP SCENARIO
 import json
 import subprocess
 import sys
+import tempfile
 import unittest
 
 EXE, SCENARIO = sys.argv[1], sys.argv[2]
@@ -33,6 +34,27 @@ class RtLoop(unittest.TestCase):
         if not j["fifo"]:
             self.assertIn("SCHED_FIFO", j["notes"])  # a refusal always says why
         self.assertGreaterEqual(j["misses"], 0)
+
+    def test_the_full_machine_with_its_vision_thread(self):
+        # The full machine (ODE table, rendered frames located on a vision
+        # thread beside the loop): 3 dies at 1 ms frames, 0.15 s.  Every frame
+        # captured reached the controller or was counted as lost (or was still
+        # on its way at the end); the dies
+        # are placed as poi_run places them (well under a micrometre).
+        with tempfile.NamedTemporaryFile("w", suffix=".yaml") as f:
+            f.write("simulation: {machine: full}\ndies: {offsets_um: [20, 15, 10]}\nsensors: {h_vision_ms: 1.0}\n")
+            f.flush()
+            r = subprocess.run([EXE, f.name, "--json"], capture_output=True, text=True, timeout=120)
+        self.assertEqual(r.returncode, 0, r.stderr)
+        j = json.loads(r.stdout.strip().splitlines()[-1])
+        print("poi_rt_loop, full machine:", j)
+        self.assertEqual(j["dies"], 3)
+        self.assertEqual(j["frames_captured"], 150)
+        # (the last frame or two may still be on their way when the run ends)
+        self.assertLessEqual(j["frames_delivered"] + j["frames_lost"], 150)
+        self.assertGreaterEqual(j["frames_delivered"] + j["frames_lost"], 148)
+        self.assertGreater(j["frames_delivered"], 100)
+        self.assertLess(j["sse_max_um"], 1.0)
 
     def test_bad_options_are_refused_by_name(self):
         for args, what in ((["--priority", "100"], "priority = 100"), (["--periods", "0"], "--periods"),

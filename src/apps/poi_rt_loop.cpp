@@ -1,5 +1,5 @@
 // poi_rt_loop: the whole loop in one process, in wall-clock real time, on
-// the synthetic machine: how a user checks the controller on a target
+// the simulated machine: how a user checks the controller on a target
 // computer before connecting hardware (issue 13).
 //
 //   poi_rt_loop [scenario.yaml] [--periods N | --seconds S] [--priority P]
@@ -7,7 +7,12 @@
 //
 // Every 125 us tick on the real-time loop (rt/realtime_loop.hpp: absolute
 // deadlines, SCHED_FIFO when granted): the machine's sensors are read, the
-// controller ticks, the command is applied.  The scenario repeats until N
+// controller ticks, the command is written -- through the hardware interface
+// (rt/hardware_interface.hpp) a real machine would implement.  On the full
+// machine the camera's frames are rendered and located on a vision thread
+// of their own (experiment/simulated_hardware.hpp) and reach the controller
+// with their capture stamps; frames that come after the camera's release
+// tick are counted.  The scenario repeats until N
 // ticks have run (default: the scenario once), each run with a fresh machine
 // and controller (seeds S, S+1, ...) built off the loop while the one before
 // runs; the loop only swaps a pointer at the run boundary.  Prints what the operating
@@ -30,20 +35,15 @@
 #include "poi_motion/control/poi_controller.hpp"
 #include "poi_motion/experiment/metrics.hpp"
 #include "poi_motion/experiment/scenario.hpp"
-#include "poi_motion/experiment/simulated_machine.hpp"
+#include "poi_motion/experiment/simulated_hardware.hpp"
+#include "poi_motion/rt/hardware_interface.hpp"
 #include "poi_motion/rt/realtime_loop.hpp"
 #include "poi_motion/rt/spsc_queue.hpp"
-#include "poi_motion/sim/lockstep.hpp"
 #include "poi_motion/validation.hpp"
 
 using namespace poi_motion;
 
 namespace {
-
-struct Frame {
-  double capture_s;
-  double position_m;
-};
 
 //! What leaves the loop every tick, through a lock-free queue.
 struct Telemetry {
@@ -51,16 +51,19 @@ struct Telemetry {
   double z_true_m, z_hat_m;
 };
 
-//! One run of the scenario: a fresh machine and controller.  Built and freed
-//! by the non-real-time thread; the loop only swaps pointers.
+double start(PoiController& ctl, const Scenario& s) {
+  ctl.start_job(s.die_nominals_m());
+  return ctl.roi_request_m();  // where the camera looks at the first capture
+}
+
+//! One run of the scenario: a fresh machine (behind the hardware interface;
+//! the full machine's vision on a thread of its own) and controller.  Built
+//! and freed by the non-real-time thread; the loop only swaps pointers.
 struct Run {
-  SimulatedMachine machine;
   PoiController ctl;
-  ReleaseQueue<Frame> pending{256};
-  cv::Mat frame;  // unused on the synthetic machine
-  Run(const Scenario& s, std::uint64_t seed) : machine(s, seed), ctl(s.controller_params()) {
-    ctl.start_job(s.die_nominals_m());
-  }
+  SimulatedHardware hw;
+  SensorReadings readings;
+  Run(const Scenario& s, std::uint64_t seed) : ctl(s.controller_params()), hw(s, seed, start(ctl, s)) {}
 };
 
 //! The loop's side.
@@ -88,14 +91,8 @@ struct Loop {
       k_run = 0;
     }
     Run& r = *current;
-    r.machine.begin_tick(k_run);
-    const double t = r.machine.time_s();
-    const Capture cap = r.machine.capture(r.ctl.roi_request_m(), r.frame);
-    if (cap.captured) r.pending.push(cap.release_tick, {t, cap.synthetic_m});
-    r.pending.release(k_run, [&](const Frame& f) { r.ctl.push_measurement(f.capture_s, f.position_m); });
-    const double u = r.ctl.tick(r.machine.encoder());
-    telemetry.push({k_total, r.machine.die_position_m(r.machine.die(), t), r.ctl.z_hat_m()});  // full: counted
-    r.machine.apply_force(u);
+    control_period(r.hw, r.ctl, static_cast<std::uint64_t>(k_run), r.readings);  // read, tick, write
+    telemetry.push({k_total, r.hw.die_position_at_read_m(), r.ctl.z_hat_m()});  // full: counted
     ++k_run;
     return true;
   }
@@ -172,11 +169,6 @@ int main(int argc, char** argv) {
   }
   try {
     Scenario sc = load_scenario(path);
-    if (sc.machine != Machine::kSynthetic) {
-      std::fprintf(stderr, "poi_rt_loop: %s: only the synthetic machine runs here (the full machine's camera "
-                   "belongs on a thread of its own)\n", path.c_str());
-      return 2;
-    }
     ro.period_s = sc.h_encoder_s;
     const std::uint64_t runs_ticks = static_cast<std::uint64_t>(sc.total_ticks());
     if (seconds > 0.0) periods = std::llround(seconds / sc.h_encoder_s);
@@ -193,6 +185,18 @@ int main(int argc, char** argv) {
     std::atomic<bool> loop_done{false};
     long rss_start_kb = 0, rss_max_kb = 0;
     std::uint64_t received = 0, gaps = 0;
+    // Each run's camera counters, summed as the run is freed.
+    std::uint64_t captured = 0, delivered = 0, late = 0, lost = 0;
+    double vision_max_s = 0.0;
+    auto retire = [&](Run* r) {
+      if (r == nullptr) return;
+      captured += r->hw.frames_captured();
+      delivered += r->hw.frames_delivered();
+      late += r->hw.frames_late();
+      lost += r->hw.frames_dropped();
+      vision_max_s = std::max(vision_max_s, r->hw.vision_max_s());
+      delete r;
+    };
     std::thread drain([&] {
       std::vector<double> zt(static_cast<std::size_t>(n)), zh(static_cast<std::size_t>(n));
       std::uint64_t expect = 0;
@@ -203,7 +207,7 @@ int main(int argc, char** argv) {
       std::uint64_t built = 1;
       while (true) {
         Run* done = nullptr;
-        while (looped.retired.pop(done)) delete done;
+        while (looped.retired.pop(done)) retire(done);
         if (built < repeats && looped.next.load(std::memory_order_acquire) == nullptr) {
           looped.next.store(new Run(sc, static_cast<std::uint64_t>(seed) + built), std::memory_order_release);
           ++built;
@@ -237,9 +241,9 @@ int main(int argc, char** argv) {
     const RealtimeGrant g = rt.run(&step, &looped);
     loop_done.store(true, std::memory_order_release);
     drain.join();
-    delete looped.current;
-    delete looped.next.exchange(nullptr);
-    for (Run* done = nullptr; looped.retired.pop(done);) delete done;
+    retire(looped.current);
+    delete looped.next.exchange(nullptr);  // built, never run
+    for (Run* done = nullptr; looped.retired.pop(done);) retire(done);
     const long rss_end_kb = rss_kb();
     std::vector<double> sse;
     int never = 0;
@@ -254,14 +258,18 @@ int main(int argc, char** argv) {
                   "\"mlock\": %s, \"p50_us\": %.1f, \"p99_us\": %.1f, \"p999_us\": %.1f, \"max_us\": %.1f, "
                   "\"misses\": %llu, \"max_step_us\": %.1f, \"dies\": %zu, \"dies_never_settled\": %d, "
                   "\"sse_max_um\": %.4f, \"telemetry_dropped\": %llu, \"rss_start_kb\": %ld, \"rss_max_kb\": %ld, "
-                  "\"rss_end_kb\": %ld, \"runs_not_ready\": %llu, \"notes\": \"%s\"}\n",
+                  "\"rss_end_kb\": %ld, \"runs_not_ready\": %llu, \"frames_captured\": %llu, \"frames_delivered\": %llu, "
+                  "\"frames_late\": %llu, \"frames_lost\": %llu, \"vision_max_us\": %.1f, \"notes\": \"%s\"}\n",
                   static_cast<unsigned long long>(rt.ticks()), ro.period_s * us, g.fifo ? "true" : "false", ro.priority,
                   g.affinity ? "true" : "false", g.memory_locked ? "true" : "false", h.percentile_s(50) * us,
                   h.percentile_s(99) * us, h.percentile_s(99.9) * us, h.max_s() * us,
                   static_cast<unsigned long long>(rt.misses()), rt.max_step_s() * us, dies.size(), never,
                   sse.empty() ? 0.0 : *std::max_element(sse.begin(), sse.end()) * us,
                   static_cast<unsigned long long>(looped.telemetry.dropped()), rss_start_kb, rss_max_kb, rss_end_kb,
-                  static_cast<unsigned long long>(looped.runs_not_ready.load()), g.notes.c_str());
+                  static_cast<unsigned long long>(looped.runs_not_ready.load()),
+                  static_cast<unsigned long long>(captured), static_cast<unsigned long long>(delivered),
+                  static_cast<unsigned long long>(late), static_cast<unsigned long long>(lost), vision_max_s * us,
+                  g.notes.c_str());
     } else {
       std::printf("poi_rt_loop: %s, %llu ticks of %.0f us (%llu runs of %zu dies)\n", sc.name.c_str(),
                   static_cast<unsigned long long>(rt.ticks()), ro.period_s * us,
@@ -280,6 +288,10 @@ int main(int argc, char** argv) {
                   "memory (VmRSS) %ld kB at the start, %ld kB at most, %ld kB at the end\n",
                   static_cast<unsigned long long>(received), static_cast<unsigned long long>(looped.telemetry.dropped()),
                   static_cast<unsigned long long>(gaps), rss_start_kb, rss_max_kb, rss_end_kb);
+      std::printf("camera: %llu frames captured, %llu reached the controller (%llu after their release tick), "
+                  "%llu lost (queues full, counted); longest render + locate on the vision thread %.0f us\n",
+                  static_cast<unsigned long long>(captured), static_cast<unsigned long long>(delivered),
+                  static_cast<unsigned long long>(late), static_cast<unsigned long long>(lost), vision_max_s * us);
       if (looped.runs_not_ready.load() > 0) std::printf("STOPPED: the next run was not built in time\n");
     }
     return 0;

@@ -81,6 +81,7 @@ void SimulatedHardware::read(std::uint64_t k, SensorReadings& out) noexcept {
   const std::int64_t kk = static_cast<std::int64_t>(k);
   machine_.begin_tick(kk);
   const double t = machine_.time_s();
+  z_true_read_m_ = machine_.die_position_m(machine_.die(), t);
   out.tick = k;
   out.frames = 0;
   out.frames_overflow = 0;

@@ -89,6 +89,11 @@ double TableParams::antiresonance_hz() const { return std::sqrt(poi_stiffness_n_
 // ---------------------------------------------------------------------------
 struct OdeTable::World {
   dWorldID world = nullptr;
+  // The world's own (self-threaded) stepping implementation: ODE's default
+  // is one shared by every world, and two worlds stepped on two threads at
+  // once (a real-time loop stepping one while the next is built beside it)
+  // corrupt its job list.
+  dThreadingImplementationID threading = nullptr;
   dBodyID table = nullptr;
   dBodyID poi = nullptr;  // flexible only
   dJointID table_slider = nullptr;
@@ -111,6 +116,7 @@ struct OdeTable::World {
     if (poi) dBodyDestroy(poi);
     if (table) dBodyDestroy(table);
     if (world) dWorldDestroy(world);
+    if (threading) dThreadingFreeImplementation(threading);
   }
 
   // A body of total mass m_kg on a slider to the static world along x.
@@ -142,6 +148,9 @@ OdeTable::OdeTable(const TableParams& params, double h_s) : p_(params), h_s_(h_s
   w.dt = h_s / p_.substeps;
   w.world = dWorldCreate();
   if (!w.world) throw std::runtime_error("OdeTable: dWorldCreate failed");
+  w.threading = dThreadingAllocateSelfThreadedImplementation();
+  if (!w.threading) throw std::runtime_error("OdeTable: dThreadingAllocateSelfThreadedImplementation failed");
+  dWorldSetStepThreadingImplementation(w.world, dThreadingImplementationGetFunctions(w.threading), w.threading);
   dWorldSetGravity(w.world, 0.0, 0.0, 0.0);
   dWorldSetCFM(w.world, 0.0);  // hard constraints: exactly 1-D, exact stiction
   dWorldSetERP(w.world, 0.2);  // only rounding-level drift of the locked axes to correct

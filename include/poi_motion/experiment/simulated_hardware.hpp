@@ -64,6 +64,10 @@ class SimulatedHardware final : public HardwareInterface {
   //! or after the loop.
   const SimulatedMachine& machine() const { return machine_; }
 
+  //! Truth: the world x of the die being placed when the last read() sampled
+  //! the sensors (before the command moved the table) [m].
+  double die_position_at_read_m() const { return z_true_read_m_; }
+
   //! Frames the camera captured (on the grid and not dropped by the camera).
   std::uint64_t frames_captured() const { return captured_; }
   //! Frames handed to the controller.
@@ -102,6 +106,7 @@ class SimulatedHardware final : public HardwareInterface {
   SimulatedMachine machine_;
   bool full_;
   double roi_m_;
+  double z_true_read_m_ = 0.0;
   cv::Mat frame_;                         //!< inline rendering (vision_thread = false)
   std::unique_ptr<DieLocalizer> localizer_;  //!< inline locating
   ReleaseQueue<Result> pending_{256};     //!< results waiting for their release tick
