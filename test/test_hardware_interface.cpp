@@ -178,7 +178,7 @@ TEST(SimulatedHardware, LoopThreadAllocatesNothing) {
 // frame the controller received carries its capture stamp (on the camera's
 // 1 ms grid) and reached the loop no earlier than the camera's delay after
 // it; every captured frame was delivered, counted as lost, not located, or
-// is still in flight (at most the queue).  No timing threshold: a slow
+// was still in flight at the end (at most the queue), exactly.  No timing threshold: a slow
 // vision thread shows as late frames, counted.
 TEST(SimulatedHardware, VisionThreadBesideTheRealtimeLoopKeepsCaptureStamps) {
   const Scenario sc = full_machine();
@@ -215,12 +215,13 @@ TEST(SimulatedHardware, VisionThreadBesideTheRealtimeLoopKeepsCaptureStamps) {
     EXPECT_EQ(ct % hv, 0) << "capture at tick " << ct;
     EXPECT_GE(static_cast<std::int64_t>(s.k), ct + tau) << "a frame delivered before the camera's delay";
   }
+  const std::uint64_t in_flight = hw.finish();  // the loop has stopped: what was still on its way
   const std::array<std::uint64_t, 5> st = hw.vision_status();
   const std::uint64_t located = st[0], not_located = st[1] + st[2] + st[3] + st[4];
   EXPECT_EQ(hw.frames_delivered(), tap.frames.size());
-  EXPECT_LE(hw.frames_delivered() + hw.frames_dropped() + not_located, hw.frames_captured());
-  EXPECT_LE(hw.frames_captured() - (hw.frames_delivered() + hw.frames_dropped() + not_located), 64u);
-  EXPECT_LE(hw.frames_delivered(), located);
+  EXPECT_EQ(hw.frames_captured(), hw.frames_delivered() + hw.frames_dropped() + not_located + in_flight);
+  EXPECT_LE(in_flight, 64u);
+  EXPECT_LE(hw.frames_delivered() + in_flight, located);
   std::printf("%llu frames captured, %llu delivered (%llu late), %llu dropped, %llu not located; longest render + "
               "locate %.0f us; loop misses %llu\n",
               static_cast<unsigned long long>(hw.frames_captured()),

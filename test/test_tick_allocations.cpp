@@ -3,11 +3,16 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <cmath>
+#include <string>
 #include <cstdlib>
 #include <new>
 
 #include "poi_motion/experiment/closed_loop.hpp"
 #include "poi_motion/experiment/scenario.hpp"
+#include "poi_motion/experiment/simulated_hardware.hpp"
+#include "poi_motion/rt/hardware_interface.hpp"
+#include "poi_motion/validation.hpp"
 
 #include "allocation_counter.hpp"
 
@@ -49,4 +54,51 @@ TEST(TickAllocations, CounterSeesAllocations) {
   g_counting = false;
   delete v;
   EXPECT_GE(g_allocations.load(), 2);
+}
+
+// GIVEN a controller with room for jobs of 1000 dies WHEN a valid job of 60
+// dies starts (as the ROS controller's real-time loop starts a goal's job)
+// THEN nothing is allocated; a bad job is still refused with its field named.
+TEST(TickAllocations, StartingAReservedJobAllocatesNothing) {
+  const Scenario sc = parse_scenario("");
+  PoiController ctl(sc.controller_params());
+  ctl.reserve_job(1000);
+  const std::vector<double> job(60, -220e-6);
+  g_allocations = 0;
+  g_counting = true;
+  ctl.start_job(job);
+  g_counting = false;
+  EXPECT_EQ(g_allocations.load(), 0);
+  EXPECT_EQ(ctl.job_size(), 60u);
+  try {
+    ctl.start_job({0.0, std::nan("")});
+    FAIL() << "a non-finite die was taken";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("job.dies[1].nominal_m"), std::string::npos) << e.what();
+  }
+}
+
+// GIVEN scenario 1's controller closing the loop on the synthetic machine
+// (through the hardware interface) WHEN it moves on to the next die, which is
+// when the basis-function ILC learns from the iteration just run (the
+// filter's errors, the default) THEN that period allocates nothing either,
+// and the learning did change theta.
+TEST(TickAllocations, LearningBetweenDiesAllocatesNothing) {
+  const Scenario sc = parse_scenario("dies: {offsets_um: [20, 15, 10]}\n");
+  PoiController ctl(sc.controller_params());
+  ctl.start_job(sc.die_nominals_m());
+  SimulatedHardware hw(sc, 1, ctl.roi_request_m());
+  SensorReadings r;
+  const std::uint64_t n = static_cast<std::uint64_t>(sc.ticks_per_iteration());
+  std::uint64_t k = 0;
+  for (; k < n; ++k) control_period(hw, ctl, k, r);  // die 1
+  const BasisFunctionIlc::Theta before = ctl.ilc().theta();
+  g_allocations = 0;
+  g_counting = true;
+  control_period(hw, ctl, k, r);  // die 2 begins: the learning step
+  g_counting = false;
+  EXPECT_EQ(g_allocations.load(), 0);
+  EXPECT_EQ(ctl.current_die(), 1);
+  EXPECT_EQ(ctl.learning_skipped(), 0u);
+  EXPECT_NE(ctl.ilc().theta(), before) << "no learning happened at the die change";
 }

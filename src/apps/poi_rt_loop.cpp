@@ -22,6 +22,7 @@
 // a lock-free queue (a full queue drops and counts, never blocks), and the
 // process's memory (VmRSS) over the run.
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -186,10 +187,13 @@ int main(int argc, char** argv) {
     long rss_start_kb = 0, rss_max_kb = 0;
     std::uint64_t received = 0, gaps = 0;
     // Each run's camera counters, summed as the run is freed.
-    std::uint64_t captured = 0, delivered = 0, late = 0, lost = 0;
+    std::uint64_t captured = 0, delivered = 0, late = 0, lost = 0, not_located = 0, in_flight = 0;
     double vision_max_s = 0.0;
     auto retire = [&](Run* r) {
       if (r == nullptr) return;
+      in_flight += r->hw.finish();  // the loop is done with it: what was still on its way
+      const std::array<std::uint64_t, 5> st = r->hw.vision_status();
+      not_located += st[1] + st[2] + st[3] + st[4];
       captured += r->hw.frames_captured();
       delivered += r->hw.frames_delivered();
       late += r->hw.frames_late();
@@ -259,7 +263,8 @@ int main(int argc, char** argv) {
                   "\"misses\": %llu, \"max_step_us\": %.1f, \"dies\": %zu, \"dies_never_settled\": %d, "
                   "\"sse_max_um\": %.4f, \"telemetry_dropped\": %llu, \"rss_start_kb\": %ld, \"rss_max_kb\": %ld, "
                   "\"rss_end_kb\": %ld, \"runs_not_ready\": %llu, \"frames_captured\": %llu, \"frames_delivered\": %llu, "
-                  "\"frames_late\": %llu, \"frames_lost\": %llu, \"vision_max_us\": %.1f, \"notes\": \"%s\"}\n",
+                  "\"frames_late\": %llu, \"frames_lost\": %llu, \"frames_not_located\": %llu, \"frames_in_flight_at_end\": %llu, "
+                  "\"vision_max_us\": %.1f, \"notes\": \"%s\"}\n",
                   static_cast<unsigned long long>(rt.ticks()), ro.period_s * us, g.fifo ? "true" : "false", ro.priority,
                   g.affinity ? "true" : "false", g.memory_locked ? "true" : "false", h.percentile_s(50) * us,
                   h.percentile_s(99) * us, h.percentile_s(99.9) * us, h.max_s() * us,
@@ -268,8 +273,9 @@ int main(int argc, char** argv) {
                   static_cast<unsigned long long>(looped.telemetry.dropped()), rss_start_kb, rss_max_kb, rss_end_kb,
                   static_cast<unsigned long long>(looped.runs_not_ready.load()),
                   static_cast<unsigned long long>(captured), static_cast<unsigned long long>(delivered),
-                  static_cast<unsigned long long>(late), static_cast<unsigned long long>(lost), vision_max_s * us,
-                  g.notes.c_str());
+                  static_cast<unsigned long long>(late), static_cast<unsigned long long>(lost),
+                  static_cast<unsigned long long>(not_located), static_cast<unsigned long long>(in_flight),
+                  vision_max_s * us, g.notes.c_str());
     } else {
       std::printf("poi_rt_loop: %s, %llu ticks of %.0f us (%llu runs of %zu dies)\n", sc.name.c_str(),
                   static_cast<unsigned long long>(rt.ticks()), ro.period_s * us,
@@ -289,9 +295,12 @@ int main(int argc, char** argv) {
                   static_cast<unsigned long long>(received), static_cast<unsigned long long>(looped.telemetry.dropped()),
                   static_cast<unsigned long long>(gaps), rss_start_kb, rss_max_kb, rss_end_kb);
       std::printf("camera: %llu frames captured, %llu reached the controller (%llu after their release tick), "
-                  "%llu lost (queues full, counted); longest render + locate on the vision thread %.0f us\n",
+                  "%llu lost (queues full, counted), %llu not located, %llu still on their way at a run's end; "
+                  "longest render + locate on the vision thread %.0f us\n",
                   static_cast<unsigned long long>(captured), static_cast<unsigned long long>(delivered),
-                  static_cast<unsigned long long>(late), static_cast<unsigned long long>(lost), vision_max_s * us);
+                  static_cast<unsigned long long>(late), static_cast<unsigned long long>(lost),
+                  static_cast<unsigned long long>(not_located), static_cast<unsigned long long>(in_flight),
+                  vision_max_s * us);
       if (looped.runs_not_ready.load() > 0) std::printf("STOPPED: the next run was not built in time\n");
     }
     return 0;

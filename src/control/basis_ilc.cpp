@@ -17,7 +17,7 @@ void BasisIlcParams::validate(const std::string& prefix) const {
 
 BasisFunctionIlc::BasisFunctionIlc(const BasisIlcParams& params, const DiscreteMassDamper& plant,
                                    const PidGains& gains)
-    : p_(params), plant_(plant), gains_(gains) {
+    : p_(params), plant_(plant), gains_(gains), sim_pid_(PidGains{}, plant.h_s > 0.0 ? plant.h_s : 1.0) {  // its gains once checked, below
   p_.validate();
   gains_.validate("ilc.pid");
   // The lifted model is the linear closed loop: no saturation in it.
@@ -26,6 +26,7 @@ BasisFunctionIlc::BasisFunctionIlc(const BasisIlcParams& params, const DiscreteM
   gains_.output_min_n = -big;
   gains_.output_max_n = big;
   require_positive("ilc.plant.h_s", plant_.h_s);
+  sim_pid_.set_gains(gains_);  // validated here once; reset for every column
 }
 
 BasisFunctionIlc::Psi BasisFunctionIlc::basis(double r_m, double v_m_per_s, double a_m_per_s2,
@@ -37,49 +38,75 @@ BasisFunctionIlc::Psi BasisFunctionIlc::basis(double r_m, double v_m_per_s, doub
 }
 
 Eigen::MatrixXd BasisFunctionIlc::lifted_response(const std::vector<Psi>& psi) const {
-  const auto N = static_cast<Eigen::Index>(psi.size());
-  Eigen::MatrixXd Phi(N, kBasis);
+  Eigen::MatrixXd Phi(static_cast<Eigen::Index>(psi.size()), kBasis);
+  lifted_response_into(psi.data(), static_cast<Eigen::Index>(psi.size()), Phi);
+  return Phi;
+}
+
+void BasisFunctionIlc::lifted_response_into(const Psi* psi, Eigen::Index N, Eigen::MatrixXd& Phi) const {
+  Pid& pid = sim_pid_;
   for (int c = 0; c < kBasis; ++c) {
-    Pid pid(gains_, plant_.h_s);
+    pid.reset();  // from rest, as a fresh controller
     Eigen::Vector2d x = Eigen::Vector2d::Zero();
     for (Eigen::Index k = 0; k < N; ++k) {
       Phi(k, c) = x(0);
       // Same timing as the loop: measure, command, hold over the period.
-      const double u = pid.update(x(0)) + psi[static_cast<std::size_t>(k)](c);
+      const double u = pid.update(x(0)) + psi[k](c);
       x = plant_.F * x + plant_.G * u;
     }
   }
-  return Phi;
+}
+
+void BasisFunctionIlc::reserve(int ticks) {
+  if (ticks <= 0 || phi_.rows() >= ticks) return;
+  phi_.resize(ticks, kBasis);
+  a_.resize(ticks, kBasis);
 }
 
 void BasisFunctionIlc::learn(const std::vector<Psi>& psi, const std::vector<double>& error_m) {
   if (psi.size() != error_m.size() || psi.empty()) {
     throw std::invalid_argument("BasisFunctionIlc::learn: psi and error must have the same, non-zero length");
   }
-  const Eigen::MatrixXd Phi = lifted_response(psi);
-  const Eigen::Map<const Eigen::VectorXd> e(error_m.data(), static_cast<Eigen::Index>(error_m.size()));
+  reserve(static_cast<int>(psi.size()));
+  learn_in_place(psi.data(), error_m.data(), psi.size());
+}
+
+bool BasisFunctionIlc::learn_in_place(const Psi* psi, const double* error_m, std::size_t count) noexcept {
+  const auto N = static_cast<Eigen::Index>(count);
+  if (N == 0 || N > phi_.rows()) return false;
+  // Small matrices of at most kBasis x kBasis: storage on the stack.
+  using Small = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kBasis, kBasis>;
+  using SmallVec = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kBasis, 1>;
+  lifted_response_into(psi, N, phi_);
+  const auto Phi = phi_.topRows(N);
+  const Eigen::Map<const Eigen::VectorXd> e(error_m, N);
   const double reg[kBasis] = {p_.reg_jerk, p_.reg_acceleration, p_.reg_velocity, 0.0,
                               p_.reg_position, p_.reg_offset};
   // Active columns: k_C only when asked for; columns that are identically zero
   // (e.g. jerk of a zero-length move) carry no information.
-  std::vector<int> active;
+  int active[kBasis];
+  Eigen::Index n = 0;
   for (int c = 0; c < kBasis; ++c) {
     if (c == 3 && !p_.learn_coulomb) continue;
     if (Phi.col(c).squaredNorm() == 0.0) continue;
-    active.push_back(c);
+    active[n++] = c;
   }
-  if (active.empty()) return;
-  const auto n = static_cast<Eigen::Index>(active.size());
-  Eigen::MatrixXd A(Phi.rows(), n);
-  for (Eigen::Index i = 0; i < n; ++i) A.col(i) = Phi.col(active[static_cast<std::size_t>(i)]);
-  Eigen::MatrixXd H = A.transpose() * A;
-  for (Eigen::Index i = 0; i < n; ++i) H(i, i) *= 1.0 + reg[active[static_cast<std::size_t>(i)]];
-  const Eigen::VectorXd g = A.transpose() * e;
+  if (n == 0) return true;
+  auto A = a_.topLeftCorner(N, n);
+  for (Eigen::Index i = 0; i < n; ++i) A.col(i) = Phi.col(active[i]);
+  Small H(n, n);
+  H.noalias() = A.transpose() * A;
+  for (Eigen::Index i = 0; i < n; ++i) H(i, i) *= 1.0 + reg[active[i]];
+  SmallVec g(n);
+  g.noalias() = A.transpose() * e;
   // Columns differ by many orders of magnitude: solve in the scaled basis.
-  const Eigen::VectorXd d = H.diagonal().cwiseSqrt().cwiseInverse();
-  const Eigen::MatrixXd Hs = d.asDiagonal() * H * d.asDiagonal();
-  const Eigen::VectorXd step = d.asDiagonal() * Hs.ldlt().solve(d.asDiagonal() * g);
-  for (Eigen::Index i = 0; i < n; ++i) theta_(active[static_cast<std::size_t>(i)]) -= step(i);
+  const SmallVec d = H.diagonal().cwiseSqrt().cwiseInverse();
+  const Small Hs = d.asDiagonal() * H * d.asDiagonal();
+  const Eigen::LDLT<Small> ldlt(Hs);
+  const SmallVec rhs = d.asDiagonal() * g;
+  const SmallVec step = d.asDiagonal() * ldlt.solve(rhs);
+  for (Eigen::Index i = 0; i < n; ++i) theta_(active[i]) -= step(i);
+  return true;
 }
 
 }  // namespace poi_motion

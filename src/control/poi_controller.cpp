@@ -52,6 +52,7 @@ PoiController::PoiController(const PoiControllerParams& params)
     record_.vision.reserve(n);
     r_rec_.reserve(n);
   }
+  ilc_.reserve(p_.ticks_per_iteration());  // the learning between dies then allocates nothing
   if (p_.ilc.initial_from_model) {
     // The model the estimator uses already knows the mass and the damping:
     // the first die need not be moved by feedback alone.
@@ -62,11 +63,18 @@ PoiController::PoiController(const PoiControllerParams& params)
   }
 }
 
-void PoiController::start_job(const std::vector<double>& die_nominal_m) {
-  require(!die_nominal_m.empty(), "job.dies (length)", 0.0, "must list at least one die");
+void PoiController::validate_job(const std::vector<double>& die_nominal_m) {
+  // (require's strings only for the error: a valid job allocates nothing here)
+  if (die_nominal_m.empty()) require(false, "job.dies (length)", 0.0, "must list at least one die");
   for (std::size_t i = 0; i < die_nominal_m.size(); ++i) {
-    require_finite("job.dies[" + std::to_string(i) + "].nominal_m", die_nominal_m[i]);
+    // The field's name is built only for the error: a valid job allocates
+    // nothing here (the copy in start_job stays within reserve_job's capacity).
+    if (!std::isfinite(die_nominal_m[i])) require_finite("job.dies[" + std::to_string(i) + "].nominal_m", die_nominal_m[i]);
   }
+}
+
+void PoiController::start_job(const std::vector<double>& die_nominal_m) {
+  validate_job(die_nominal_m);
   job_ = die_nominal_m;
   job_next_ = 0;
   job_active_ = true;
@@ -182,19 +190,20 @@ void PoiController::begin_die(double d_nom_m) {
         best_theta_ = ilc_.theta();
       }
       const BasisFunctionIlc::Theta before = ilc_.theta();
-      const std::vector<BasisFunctionIlc::Psi> psi(psi_.begin(), psi_.begin() + recorded_);
+      const std::size_t n = static_cast<std::size_t>(recorded_);
       if (p_.ilc.error_source == IlcErrorSource::kSmoothed && !record_.u_n.empty()) {
         // Every tick's error from all of the iteration's frames, not only those
-        // that had arrived by then.
-        ilc_.learn(psi, smoothed_error());
+        // that had arrived by then (the smoother allocates: an offline choice).
+        const std::vector<double> e = smoothed_error();
+        ilc_.learn_in_place(psi_.data(), e.data(), std::min(n, e.size()));
       } else {
-        ilc_.learn(psi, std::vector<double>(err_.begin(), err_.begin() + recorded_));
+        ilc_.learn_in_place(psi_.data(), err_.data(), n);  // within the reserve: no allocation
       }
       // Bounds: finite, and no more feedforward on this iteration's reference
       // than the supervisor lets the command have.
       bool ok = !guarded || ilc_.theta().allFinite();
-      for (std::size_t k = 0; guarded && ok && k < psi.size(); ++k) {
-        ok = std::fabs(ilc_.feedforward(psi[k])) <= p_.supervisor.force_max_n;
+      for (std::size_t k = 0; guarded && ok && k < n; ++k) {
+        ok = std::fabs(ilc_.feedforward(psi_[k])) <= p_.supervisor.force_max_n;
       }
       if (!ok) {
         ++updates_refused_;

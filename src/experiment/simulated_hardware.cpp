@@ -55,7 +55,12 @@ void SimulatedHardware::vision_main() {
     while (sem_wait(&wake_) != 0 && errno == EINTR) {
     }
     if (quit_.load(std::memory_order_acquire)) return;
-    while (jobs_.pop(j)) {
+    while (true) {
+      vision_busy_.store(true, std::memory_order_seq_cst);
+      if (!jobs_.pop(j)) {
+        vision_busy_.store(false, std::memory_order_seq_cst);
+        break;
+      }
       const auto t0 = std::chrono::steady_clock::now();
       scene.assign(j.scene.begin(), j.scene.begin() + j.n);
       camera.render(scene, j.seed, frame);
@@ -143,6 +148,22 @@ void SimulatedHardware::read(std::uint64_t k, SensorReadings& out) noexcept {
 void SimulatedHardware::write(const ActuatorCommand& cmd) noexcept {
   machine_.apply_force(cmd.force_n);
   roi_m_ = cmd.camera_roi_m;
+}
+
+std::uint64_t SimulatedHardware::finish(double timeout_s) {
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+  while ((jobs_.size() > 0 || vision_busy_.load(std::memory_order_seq_cst)) &&
+         std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  std::uint64_t in_flight = pending_.size();
+  Result r{};
+  while (results_.pop(r)) {
+    ++out_tail_;
+    if (std::isfinite(r.position_m)) ++in_flight;
+  }
+  pending_.clear();
+  return in_flight;
 }
 
 std::uint64_t SimulatedHardware::frames_dropped() const {

@@ -1,3 +1,4 @@
+#include <cstdlib>
 #include "poi_motion/rt/realtime_loop.hpp"
 
 #include <pthread.h>
@@ -80,6 +81,17 @@ void LatencyHistogram::clear() {
   max_s_ = 0.0;
 }
 
+namespace {
+
+// Touches 256 kB of stack so its pages are there (and locked, under
+// mlockall) before the loop; noinline so the frame is really this deep.
+__attribute__((noinline)) void prefault_stack() {
+  volatile unsigned char buf[256 * 1024];
+  for (std::size_t i = 0; i < sizeof buf; i += 4096) buf[i] = 0;
+}
+
+}  // namespace
+
 RealtimeLoop::RealtimeLoop(const RealtimeOptions& options) : opt_(options) { opt_.validate(); }
 
 RealtimeGrant RealtimeLoop::run(Step step, void* context) {
@@ -88,6 +100,7 @@ RealtimeGrant RealtimeLoop::run(Step step, void* context) {
   ticks_ = misses_ = 0;
   max_step_s_ = 0.0;
   stop_.store(false, std::memory_order_relaxed);
+  grant_known_.store(false, std::memory_order_relaxed);
   if (opt_.lock_memory) {
     if (mlockall(MCL_CURRENT | MCL_FUTURE) == 0) {
       grant.memory_locked = true;
@@ -128,6 +141,15 @@ void RealtimeLoop::body(Step step, void* context, RealtimeGrant* grant) {
       note(&grant->notes, "pinning to CPU " + std::to_string(opt_.cpu) + " refused", err);
     }
   }
+
+  // Before the first deadline, what would otherwise fault in the loop: the
+  // stack the steps will use, and this thread's malloc arena (a step must
+  // not allocate, but the arena of a thread's first allocation is made then).
+  prefault_stack();
+  std::free(std::malloc(64));
+
+  current_grant_ = *grant;
+  grant_known_.store(true, std::memory_order_release);
 
   // The loop: nothing below allocates, locks or logs.
   const std::int64_t period_ns = std::llround(opt_.period_s * 1e9);

@@ -68,6 +68,14 @@ class BasisFunctionIlc {
   //! basis rows and the error e = z_hat - r at every tick of it.
   void learn(const std::vector<Psi>& psi, const std::vector<double>& error_m);
 
+  //! Not real-time safe: room for iterations of up to `ticks` ticks, so that
+  //! learn_in_place() allocates nothing.
+  void reserve(int ticks);
+  //! learn() on the first n basis rows and errors, allocation-free for n up
+  //! to reserve()'s ticks (the control loop learns between its dies with
+  //! it).  Returns false, and learns nothing, for n = 0 or beyond the reserve.
+  bool learn_in_place(const Psi* psi, const double* error_m, std::size_t n) noexcept;
+
   //! Not real-time safe.  Phi = J psi by closed-loop simulation (N x 6).
   Eigen::MatrixXd lifted_response(const std::vector<Psi>& psi) const;
 
@@ -76,10 +84,14 @@ class BasisFunctionIlc {
   const BasisIlcParams& params() const { return p_; }
 
  private:
+  void lifted_response_into(const Psi* psi, Eigen::Index n, Eigen::MatrixXd& phi) const;
+
   BasisIlcParams p_;
   DiscreteMassDamper plant_;
+  Eigen::MatrixXd phi_, a_;  //!< learn_in_place's workspace (reserve(): ticks x 6 each)
   PidGains gains_;
   Theta theta_ = Theta::Zero();
+  mutable Pid sim_pid_;  //!< the lifted model's feedback (constructed once, as it validates; reset per column)
 };
 
 }  // namespace poi_motion

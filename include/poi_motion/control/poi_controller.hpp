@@ -55,8 +55,13 @@ class PoiController {
   //! itself (learning between them); after the last die it holds that die on
   //! the target and job_done() turns true.  A new job replaces the current one
   //! from the next tick.  Throws ConfigError for an empty list or a
-  //! non-finite entry.
+  //! non-finite entry.  Real-time safe for a valid job of at most
+  //! reserve_job()'s dies (it allocates nothing then).
   void start_job(const std::vector<double>& die_nominal_m);
+  //! What start_job checks (throws ConfigError), without a controller.
+  static void validate_job(const std::vector<double>& die_nominal_m);
+  //! Not real-time safe: room for jobs of up to `max_dies` dies.
+  void reserve_job(std::size_t max_dies) { job_.reserve(max_dies); }
 
   //! Real-time safe.  Ends the job early: no further die begins; the die
   //! being placed stays under control on its target.  job_done() turns true.

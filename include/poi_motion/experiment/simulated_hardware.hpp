@@ -78,6 +78,13 @@ class SimulatedHardware final : public HardwareInterface {
   //! the vision thread was 64 frames behind, or more than
   //! SensorReadings::kMaxFrames were due in one period.
   std::uint64_t frames_dropped() const;
+  //! Not real-time safe; once the loop no longer calls read() or write():
+  //! waits (at most `timeout_s`) for the vision thread to finish the frames
+  //! it was given and returns the located ones that had not reached the
+  //! controller (still in flight when the run ended).  Then
+  //! frames_captured() = frames_delivered() + frames_dropped() + the frames
+  //! not located (vision_status() other than kFound) + this.
+  std::uint64_t finish(double timeout_s = 5.0);
   //! Localiser results by DieStatus (kFound ... kBadImage), full machine.
   std::array<std::uint64_t, 5> vision_status() const;
   //! Longest render + locate of one frame on the vision thread [s].
@@ -118,6 +125,7 @@ class SimulatedHardware final : public HardwareInterface {
   std::array<std::atomic<std::uint64_t>, 5> status_{};
   std::atomic<double> vision_max_s_{0.0};
   std::atomic<bool> quit_{false};
+  std::atomic<bool> vision_busy_{false};   //!< a job is being rendered and located
   sem_t wake_;
   std::thread vision_;
 };

@@ -77,6 +77,11 @@ class RealtimeLoop {
   //! Any thread: the loop ends after its current tick.
   void stop() { stop_.store(true, std::memory_order_relaxed); }
 
+  //! Any thread: what was granted is known (from just before the first tick).
+  bool grant_known() const { return grant_known_.load(std::memory_order_acquire); }
+  //! What was granted; read only once grant_known().
+  const RealtimeGrant& grant() const { return current_grant_; }
+
   const LatencyHistogram& lateness() const { return hist_; }
   std::uint64_t ticks() const { return ticks_; }
   //! Ticks that woke more than one period after their deadline.
@@ -90,6 +95,8 @@ class RealtimeLoop {
 
   RealtimeOptions opt_;
   std::atomic<bool> stop_{false};
+  std::atomic<bool> grant_known_{false};
+  RealtimeGrant current_grant_;
   LatencyHistogram hist_;
   std::uint64_t ticks_ = 0, misses_ = 0;
   double max_step_s_ = 0.0;
