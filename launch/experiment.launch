@@ -10,6 +10,7 @@
   <arg name="machine" default="full"/>          <!-- synthetic | full -->
   <arg name="seed" default="1"/>
   <arg name="h_vision_ms" default=""/>          <!-- empty: the scenario's -->
+  <arg name="wall_clock_encoder_gap_ticks" default="80"/>  <!-- sim_time false: the controller's encoder window (10 ms) -->
   <arg name="fusion" default=""/>               <!-- larsen | repropagate; empty: the scenario's -->
   <arg name="bias" default=""/>                 <!-- augmented | threshold | threshold_literal | none -->
   <arg name="nodelets" default="true"/>
@@ -85,6 +86,8 @@
         <param name="fusion" value="$(arg fusion)"/>
         <param name="bias" value="$(arg bias)"/>
         <param name="wall_clock" value="$(eval not sim_time)"/>
+        <!-- wall clock: the ROS transport stalls for a few ms now and then on a machine without a real-time kernel -->
+        <param if="$(eval not sim_time)" name="max_encoder_gap_ticks" value="$(arg wall_clock_encoder_gap_ticks)"/>
         <param name="job" value="goal"/>
       </node>
     </group>
@@ -125,6 +128,8 @@
         <param name="fusion" value="$(arg fusion)"/>
         <param name="bias" value="$(arg bias)"/>
         <param name="wall_clock" value="$(eval not sim_time)"/>
+        <!-- wall clock: the ROS transport stalls for a few ms now and then on a machine without a real-time kernel -->
+        <param if="$(eval not sim_time)" name="max_encoder_gap_ticks" value="$(arg wall_clock_encoder_gap_ticks)"/>
         <param name="job" value="goal"/>
       </node>
     </group>

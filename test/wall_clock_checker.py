@@ -1,8 +1,9 @@
 #!/usr/bin/python3
 """rostest checker of the wall-clock real-time mode: the simulator ticks on an
-8 kHz steady timer with the latest command it has; the controller reports the
-tick-period jitter (p50 / p99 / max) and its deadline misses in /diagnostics,
-and the loop still positions every die.  Only the shape of the figures is
+8 kHz steady timer with the latest command it has; the controller ticks on its
+own real-time loop and reports in /diagnostics how late it woke (p50 / p99 /
+p99.9 / max), its deadline misses, what its queues dropped and what the system
+granted, and the loop still positions every die.  Only the shape of the figures is
 asserted (these machines are shared: how fast they are is a benchmark's job,
 scripts/bench_ros_loop.py)."""
 import math
@@ -18,8 +19,10 @@ from diagnostic_msgs.msg import DiagnosticArray
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from pipeline_checker import import_messages  # noqa: E402
 
-KEYS = ("deadline misses", "callback max [us]", "tick jitter p50 [us]", "tick jitter p99 [us]",
-        "tick jitter max [us]", "tick jitter samples")
+KEYS = ("deadline misses", "loop ticks", "loop lateness p50 [us]", "loop lateness p99 [us]",
+        "loop lateness p99.9 [us]", "loop lateness max [us]", "loop lateness samples",
+        "periods without an encoder sample", "encoder samples superseded", "encoder queue dropped",
+        "measurement queue dropped", "telemetry dropped", "SCHED_FIFO", "memory locked")
 
 
 class WallClock(unittest.TestCase):
@@ -42,11 +45,16 @@ class WallClock(unittest.TestCase):
         for d in diags:
             for k in KEYS:
                 self.assertIn(k, d)
-            p50, p99, mx = (float(d["tick jitter %s [us]" % q]) for q in ("p50", "p99", "max"))
-            n = int(d["tick jitter samples"])
+            p50, p99, mx = (float(d["loop lateness %s [us]" % q]) for q in ("p50", "p99", "max"))
+            n = int(d["loop lateness samples"])
             misses = int(d["deadline misses"])
-            print("tick %s: jitter p50 %.1f us, p99 %.1f us, max %.1f us over %d periods; %d deadline misses" % (
-                d["tick"], p50, p99, mx, n, misses))
+            print("tick %s: loop lateness p50 %.1f us, p99 %.1f us, max %.1f us over %d ticks; %d deadline misses; "
+                  "%s periods without an encoder sample, %s superseded; SCHED_FIFO %s" % (
+                      d["tick"], p50, p99, mx, n, misses, d["periods without an encoder sample"],
+                      d["encoder samples superseded"], d["SCHED_FIFO"]))
+            self.assertIn(d["SCHED_FIFO"], ("true", "false"))
+            if d["SCHED_FIFO"] == "false":
+                self.assertIn("real-time refusals", d)  # a refusal always says why
             self.assertGreater(n, 0)
             self.assertTrue(all(math.isfinite(v) and v >= 0.0 for v in (p50, p99, mx)))
             self.assertLessEqual(p50, p99)

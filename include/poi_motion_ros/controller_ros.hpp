@@ -24,8 +24,16 @@
 //             ~diagnostics_period_s of simulated time.
 // Parameters  the scenario (~scenario_file, ~machine, ~seed: load_scenario_from_params;
 //             ~machine must match the simulator's: it selects R_v);
-//             ~wall_clock (bool, default false): measure the tick period jitter
-//             and the deadline misses (callback time > h_encoder) on the wall clock;
+//             ~wall_clock (bool, default false): run the controller on its own
+//             real-time loop (below) instead of in the encoder callback;
+//             ~rt_priority (int in [0, 99], default 80; 0 = normal scheduling),
+//             ~rt_cpu (int in [-1, 1023], default -1 = not pinned),
+//             ~max_encoder_gap_ticks (int in [1, 1e6], default: the scenario's
+//             supervisor.max_encoder_gap_ticks, 8): the supervisor's window of
+//             missing encoder samples (and of sequence gaps filled encoder-less);
+//             ~rt_lock_memory (bool, default true): the loop thread's SCHED_FIFO
+//             priority, CPU and mlockall, each granted or refused with a warning
+//             that says why (poi_motion::RealtimeLoop);
 //             ~diagnostics_period_s (double in [0, 1e6], default 0.1; 0 = none);
 //             ~job ("scenario" or "goal", default "scenario"): the job at start, the
 //             scenario's dies in order, or none until an action goal brings one
@@ -49,19 +57,49 @@
 // predicts), so the filter's clock stays on the simulator's; an old or repeated
 // tick is ignored.  Both are counted and logged.
 //
-// Threading: the callbacks lock one mutex (uncontended in a single-threaded
-// spinner), so a multi-threaded callback queue is safe too.  The core tick
-// allocates nothing; the wrapper allocates the published messages.
+// Wall-clock mode (~wall_clock true): the controller ticks on a thread of
+// its own (poi_motion::RealtimeLoop: absolute deadlines every h_encoder on
+// CLOCK_MONOTONIC, SCHED_FIFO when granted), the way a drive's control loop
+// runs, and the topics are its hardware interface.  The encoder and
+// measurement callbacks check every field and push the sample into a
+// lock-free queue (full: dropped and counted); at each deadline the loop takes
+// the newest encoder sample (older ones are superseded, counted), or, in the
+// periods it runs late to catch up after a late tick, the next one in order
+// (up to the supervisor's max_encoder_gap_ticks queued); a period without
+// one runs encoder-less and is counted.  It hands the measurements to the
+// core with their capture stamps (the control period whose encoder sample was
+// taken nearest the capture), ticks, and pushes what the tick produced into a
+// lock-free queue.  A publisher thread drains that queue: the command first,
+// then the state estimate, the supervisor, the task, the action's feedback
+// and result, and /diagnostics with the loop's wake-up lateness (p50 / p99 /
+// p99.9 / max), its misses (woken more than one period late) and what the
+// operating system granted.  Goals, cancels and controller/reset_fault reach
+// the loop through atomics.  Inside the loop: no allocation, no lock, no log
+// call, no ROS call.  Stamps are ROS time: the loop's tick k is stamped
+// t0 + k h, t0 the ROS time of its first tick.  The loop starts with the
+// first encoder sample; once the job is done, a period without a sample is
+// not ticked (the machine has stopped).
+//
+// Threading otherwise: the callbacks lock one mutex (uncontended in a
+// single-threaded spinner), so a multi-threaded callback queue is safe too;
+// the real-time loop never takes it.  The core tick allocates nothing; the
+// wrapper allocates the published messages (off the loop in wall-clock mode).
 #pragma once
 
-#include <atomic>
+#include <semaphore.h>
 
+#include <array>
+#include <atomic>
 #include <chrono>
 #include <cstdint>
+#include <memory>
 #include <mutex>
+#include <thread>
 #include <vector>
 
 #include <ros/ros.h>
+#include <ros/callback_queue.h>
+#include <ros/spinner.h>
 
 #include <poi_motion/VisionMeasurement.h>
 
@@ -73,6 +111,8 @@
 #include <std_srvs/Trigger.h>
 
 #include "poi_motion/experiment/closed_loop.hpp"
+#include "poi_motion/rt/realtime_loop.hpp"
+#include "poi_motion/rt/spsc_queue.hpp"
 
 namespace poi_motion_ros {
 
@@ -82,6 +122,10 @@ class ControllerRos {
   //! controller, advertises and subscribes.  Throws (ConfigError,
   //! std::runtime_error) with a message naming the parameter on bad input.
   ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh);
+  //! Stops the real-time loop and the publisher thread (wall-clock mode).
+  ~ControllerRos();
+  ControllerRos(const ControllerRos&) = delete;
+  ControllerRos& operator=(const ControllerRos&) = delete;
 
   //! The core controller (read it only while no callback runs).
   const poi_motion::PoiController& controller() const { return ctl_; }
@@ -91,11 +135,68 @@ class ControllerRos {
   std::uint64_t ticks() const;
 
  private:
-  using Clock = std::chrono::steady_clock;
+  //! The supervisor as one tick left it.
+  struct SupervisorView {
+    poi_motion::SupervisorState state = poi_motion::SupervisorState::kOk;
+    poi_motion::SupervisorReason reason = poi_motion::SupervisorReason::kNone;
+    double value = 0.0, limit = 0.0;
+    std::uint64_t transitions = 0, learning_skipped = 0;
+  };
+  //! Everything a tick leaves for the publishing side: every output (the
+  //! command, the state estimate, the supervisor, the task, the job's
+  //! feedback and result, the diagnostics) is made from this, in the tick's
+  //! callback (lock-step) or on the publisher thread (wall-clock mode).
+  struct TickSnapshot {
+    std::uint64_t k = 0;             //!< the tick, on the machine's clock (wall clock: the loop's + the first sample's)
+    std::uint64_t encoder_tick = 0;  //!< the encoder sample it answers (the machine's tick)
+    ros::Time stamp;                 //!< of the command and the state estimate (the sample's, or the loop's tick)
+    ros::Time tick_stamp;            //!< of the task and the supervisor (k h in lock-step; the loop's tick)
+    double lateness_s = 0.0;         //!< wall-clock mode: how late the loop woke [s]
+    double previous_tick_s = 0.0;    //!< wall-clock mode: how long the loop's previous tick took [s]
+    bool outputs = true;             //!< command and state estimate (false: a gap filled encoder-less)
+    bool command = true;             //!< the command too (wall clock: a new encoder sample came)
+    double force_n = 0.0, roi_m = 0.0;
+    double table_m = 0.0, velocity_m_per_s = 0.0, bias_m = 0.0, z_hat_m = 0.0, r_m = 0.0, ff_n = 0.0;
+    std::array<double, 9> covariance{};
+    double innovation_m = 0.0, nis = 0.0;
+    poi_motion::EstimatorDiagnostics est;
+    SupervisorView sup;
+    std::uint64_t updates_refused = 0, inbox_dropped = 0;
+    std::uint64_t job_generation = 0;  //!< which job (wall-clock mode: goals reach the loop later)
+    int die = -1;                      //!< current job die (0-based; -1: none)
+    std::uint32_t job_size = 0;
+    double die_nominal_m = 0.0;
+    bool job_done = false;
+  };
+  //! An encoder sample on its way into the loop.
+  struct EncoderIn {
+    std::uint64_t tick;
+    double position_m;  //!< NaN: refused (run as a missing sample)
+    double stamp_s;
+  };
+  //! A measurement on its way into the loop: its capture stamp (ROS time) and world x.
+  struct MeasurementIn {
+    double stamp_s;
+    double position_m;
+  };
 
-  static constexpr std::size_t kPeriodRing = 8192;      //!< wall-clock tick periods kept (~1 s at 8 kHz)
+  static constexpr std::size_t kStampRing = 512;  //!< loop ticks whose encoder stamp is kept (64 ms at 8 kHz)
 
   ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_motion::Scenario& sc);
+
+  TickSnapshot snapshot(std::uint64_t k, double u_n, const ros::Time& stamp, const ros::Time& tick_stamp) const;
+  SupervisorView supervisor_view() const;
+  //! What tick s produced, published (any thread but the loop).
+  void publish_tick(const TickSnapshot& s);
+  //! Wall-clock mode: the loop thread's body and the publisher thread's.
+  static bool loop_step(void* self, std::uint64_t n, double lateness_s);
+  bool loop_tick(double lateness_s);
+  void publisher_main();
+  void start_realtime(const ros::NodeHandle& pnh);
+  //! Plausibility of a measurement (lock-step and wall-clock); false: counted and refused.
+  bool measurement_fields_ok(const poi_motion::VisionMeasurement& m);
+  //! Plausibility of an encoder position: the position, or NaN (counted).
+  double checked_position(std::uint64_t tick, double position_m);
 
   void on_encoder(const poi_motion::EncoderSampleConstPtr& msg);
   void on_joint_state(const sensor_msgs::JointStateConstPtr& msg);
@@ -103,14 +204,14 @@ class ControllerRos {
   //! Hands a FOUND, finite measurement to the core; returns the received count to acknowledge.
   std::uint64_t handle_measurement(const poi_motion::VisionMeasurement& m);
   //! One encoder sample: gap filling, step, outputs.
-  void handle_encoder(const poi_motion::EncoderSample& e, Clock::time_point arrival);
+  void handle_encoder(const poi_motion::EncoderSample& e);
   //! Runs the core tick k (the measurements received so far are fused); returns the force [N].
   double step(std::uint64_t k, double z_encoder_m);
-  void publish_outputs(const poi_motion::EncoderSample& e, double u_n);
-  void record_period(Clock::time_point arrival);
-  void publish_diagnostics(std::uint64_t k);
+  void publish_outputs(const TickSnapshot& s);
+  void publish_diagnostics(const TickSnapshot& s);
   //! controller/supervisor when the supervisor's state or reason changed (at tick k).
-  void publish_supervisor(std::uint64_t k, bool force = false);
+  void publish_supervisor(std::uint64_t k, const SupervisorView& v, const ros::Time& stamp, bool force = false);
+  void publish_task(const TickSnapshot& s);
   bool on_reset_fault(std_srvs::Trigger::Request& req, std_srvs::Trigger::Response& res);
   //! Advertises vision/ack once measurement_sub_ has a publisher (then stops).
   void on_ack_poll(const ros::WallTimerEvent&);
@@ -136,9 +237,10 @@ class ControllerRos {
   void on_preempt();
   void advertise_command();
   //! After each tick: a die of the job ended -> its result entry, feedback; the job done -> the result.
-  void track_job(std::uint64_t k);
+  void track_job(const TickSnapshot& s);
   std::unique_ptr<ActionServer> action_;
   bool goal_job_ = false;              //!< the job came from a goal (the result goes to it)
+  std::uint64_t goal_generation_ = 0;  //!< the goal's job (wall-clock mode: its snapshots only)
   poi_motion::PlaceDiesResult result_; //!< filled die by die
   int tracked_die_ = -1;               //!< job die of the previous tick
   std::uint64_t fused_at_die_start_ = 0, slips_at_die_start_ = 0;
@@ -151,19 +253,19 @@ class ControllerRos {
   poi_motion::SupervisorState sup_state_ = poi_motion::SupervisorState::kOk;
   poi_motion::SupervisorReason sup_reason_ = poi_motion::SupervisorReason::kNone;
 
-  mutable std::mutex mutex_;           //!< guards everything below
-  std::uint64_t received_ = 0;         //!< VisionMeasurement messages received
-  std::uint64_t next_tick_ = 0;        //!< tick the next encoder sample should carry
-  std::uint64_t encoder_gaps_ = 0;     //!< ticks run without their encoder sample
-  std::uint64_t encoder_stale_ = 0;    //!< old or repeated encoder samples ignored
-  std::uint64_t measurements_rejected_ = 0;  //!< FOUND measurements with an implausible field
-  std::uint64_t encoder_repeats_ = 0;  //!< the latest sample again: its command re-sent
+  mutable std::mutex mutex_;           //!< guards the lock-step state and the job tracking (never the loop)
+  std::atomic<std::uint64_t> received_{0};         //!< VisionMeasurement messages received
+  std::uint64_t next_tick_ = 0;        //!< tick the next encoder sample should carry (lock-step)
+  std::atomic<std::uint64_t> encoder_gaps_{0};     //!< ticks run without their encoder sample
+  std::atomic<std::uint64_t> encoder_stale_{0};    //!< old or repeated encoder samples ignored
+  std::atomic<std::uint64_t> measurements_rejected_{0};  //!< FOUND measurements with an implausible field
+  std::atomic<std::uint64_t> encoder_repeats_{0};  //!< the latest sample again: its command re-sent
   poi_motion::ForceCommand::Ptr last_command_;  //!< the answer to the latest sample
-  std::uint64_t encoder_jumps_ = 0;    //!< sequence jumps beyond the supervisor's window (not filled)
-  std::uint64_t encoder_rejected_ = 0; //!< samples with a non-finite or implausible position (run as missing)
-  std::uint64_t bad_stamps_ = 0;       //!< measurements whose stamp gives no control period
-  std::uint64_t measurements_no_die_ = 0;  //!< a defined status other than FOUND (no position to fuse)
-  std::uint64_t joint_states_refused_ = 0;  //!< joint_states without the axis, or with a stamp before the first
+  std::atomic<std::uint64_t> encoder_jumps_{0};    //!< sequence jumps beyond the supervisor's window (not filled)
+  std::atomic<std::uint64_t> encoder_rejected_{0}; //!< samples with a non-finite or implausible position (run as missing)
+  std::atomic<std::uint64_t> bad_stamps_{0};       //!< measurements whose stamp gives no control period
+  std::atomic<std::uint64_t> measurements_no_die_{0};  //!< a defined status other than FOUND (no position to fuse)
+  std::atomic<std::uint64_t> joint_states_refused_{0};  //!< joint_states without the axis, or with a stamp before the first
   std::string joint_name_;             //!< ~joint_name
   double camera_x_m_ = 0.0;            //!< ~camera_x_m: world x of the camera frame's origin (calibration)
   bool have_clock_ = false;            //!< the first encoder sample has come
@@ -173,15 +275,39 @@ class ControllerRos {
   std::uint64_t window_start_tick_ = 0;   //!< first tick of the diagnostics window
   std::uint64_t window_fused_start_ = 0;  //!< frames_fused at its start
 
-  std::vector<double> periods_s_;         //!< wall-clock ring of tick periods [s], kPeriodRing
-  std::vector<double> periods_scratch_s_; //!< for percentiles, preallocated
-  std::size_t period_next_ = 0;           //!< next slot of the ring
-  std::size_t period_count_ = 0;          //!< filled slots
-  Clock::time_point last_arrival_{};      //!< previous encoder callback (wall clock)
-  bool have_last_arrival_ = false;        //!< a period can be measured
-  std::uint64_t deadline_misses_ = 0;     //!< callbacks that took longer than h_encoder
-  double max_callback_s_ = 0.0;           //!< longest callback [s] since start
-
+  // Wall-clock mode: the real-time loop and its lock-free paths.
+  std::unique_ptr<ros::CallbackQueue> sensor_queue_;  //!< the sensor callbacks' (wall clock)
+  std::unique_ptr<ros::AsyncSpinner> sensor_spinner_;
+  std::unique_ptr<poi_motion::RealtimeLoop> rt_;
+  std::unique_ptr<poi_motion::SpscQueue<EncoderIn>> encoder_q_;
+  std::unique_ptr<poi_motion::SpscQueue<MeasurementIn>> measurement_q_;
+  std::unique_ptr<poi_motion::SpscQueue<TickSnapshot>> telemetry_q_;
+  std::thread rt_thread_, publisher_thread_;
+  sem_t publisher_wake_;
+  std::atomic<bool> publisher_quit_{false};
+  // The loop thread's own state.
+  bool loop_started_ = false;           //!< the first encoder sample has come
+  std::uint64_t loop_k_ = 0;            //!< next controller tick
+  std::uint64_t loop_tick_offset_ = 0;  //!< the machine's tick at the loop's tick 0
+  std::uint64_t loop_last_encoder_tick_ = 0;
+  bool loop_have_encoder_ = false;
+  ros::Time loop_t0_;                   //!< ROS time of tick 0
+  double loop_t0_s_ = 0.0;              //!< the same [s]
+  std::uint64_t loop_job_generation_ = 0;
+  std::array<double, kStampRing> loop_encoder_stamp_s_{};  //!< stamp of the encoder sample tick k used
+  // Requests into the loop (any thread -> the loop).
+  std::atomic<std::vector<double>*> pending_job_{nullptr};
+  std::atomic<std::uint64_t> pending_generation_{0};
+  std::atomic<bool> stop_requested_{false};
+  std::atomic<int> reset_request_{0};   //!< 1: asked; the loop answers 2 (reset) or 3 (the fault persists)
+  std::unique_ptr<poi_motion::SpscQueue<std::vector<double>*>> retired_jobs_;  //!< freed off the loop
+  // Counted by the loop, read by the publisher.
+  std::atomic<std::uint64_t> periods_without_encoder_{0}, encoder_superseded_{0}, loop_ticks_{0};
+  // The publisher thread's.
+  std::unique_ptr<poi_motion::LatencyHistogram> lateness_;
+  std::uint64_t loop_misses_ = 0;
+  double loop_longest_tick_s_ = 0.0;
+  double loop_previous_tick_s_ = 0.0;   //!< the loop thread's
   ros::WallTimer ack_poll_timer_;         //!< until vision/ack is advertised (last: stopped first)
   std::atomic<std::uint64_t> callback_errors_{0};  //!< exceptions caught in callbacks (guard_callback)
 };

@@ -65,26 +65,33 @@
 // (table.amplifier_limit_n; SimulatedMachine::apply_force) whatever the
 // controller sends, and a command's camera_roi_m off [-10, 10] m is not used.
 //
-// Wall-clock mode (~lockstep false): a steady timer at h_encoder advances one
-// tick per period with the latest command received (a command that has not
-// arrived for the tick is counted missed and the previous force is held, for
-// at most ~command_timeout_ticks: then the watchdog applies 0 N; a command for
-// a tick not yet published is refused);
-// /clock (if /use_sim_time) is the wall time since tick 0; message stamps stay
-// the tick time k h.
+// Wall-clock mode (~lockstep false): the machine ticks on a real-time loop of
+// its own (poi_motion::RealtimeLoop: absolute deadlines every h_encoder on
+// CLOCK_MONOTONIC, SCHED_FIFO at ~rt_priority when granted, ~rt_cpu,
+// ~rt_lock_memory), one tick per period with the latest command received (a
+// command that has not arrived for the tick is counted missed and the
+// previous force is held, for at most ~command_timeout_ticks: then the
+// watchdog applies 0 N; a command for a tick not yet published is refused).
+// A tick that woke more than one period late is counted (late ticks) and
+// run at once: the machine's clock never slips.  Message stamps are ROS time,
+// the wall clock: tick k is stamped t0 + k h, t0 the ROS time of tick 0.
 //
-// Not real-time safe (ROS messaging allocates); this is the simulator, not
-// the controller.
+// Not real-time safe (ROS messaging allocates, the loop shares the machine
+// with the callbacks under a mutex); this is the simulated machine, not the
+// controller, whose loop is (controller_ros.hpp).
 #pragma once
 
 #include <atomic>
 
 #include <ros/ros.h>
+#include <ros/callback_queue.h>
+#include <ros/spinner.h>
 
 #include <cstdint>
 #include <memory>
 #include <mutex>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <geometry_msgs/TransformStamped.h>
@@ -100,6 +107,8 @@
 #include "poi_motion/experiment/metrics.hpp"
 #include "poi_motion/experiment/scenario.hpp"
 #include "poi_motion/experiment/simulated_machine.hpp"
+#include "poi_motion/rt/realtime_loop.hpp"
+#include "poi_motion/rt/spsc_queue.hpp"
 #include "poi_motion/sim/lockstep.hpp"
 
 namespace poi_motion_ros {
@@ -127,6 +136,9 @@ struct TableSimOptions {
                                        //!< 0 N is applied and the run goes on (no hang on a lost command)
   int command_timeout_ticks = 8;       //!< ~command_timeout_ticks: wall clock, the drive's watchdog: a
                                        //!< command older than this many ticks is not applied (0 N instead)
+  int rt_priority = 80;                //!< ~rt_priority: wall clock, SCHED_FIFO priority of the loop [0, 99] (0: none)
+  int rt_cpu = -1;                     //!< ~rt_cpu: wall clock, the CPU to pin the loop to (-1: none)
+  bool rt_lock_memory = false;         //!< ~rt_lock_memory: wall clock, mlockall for the loop
   std::string controller_node;         //!< ~controller_node: the only node whose commands are applied
                                        //!< (e.g. /controller); empty: the first node whose command is
                                        //!< taken; every other publisher's are counted and ignored
@@ -156,6 +168,8 @@ struct TableSimStats {
   std::uint64_t limit_switch_ticks = 0;      //!< ticks a limit switch cut an outward force
   std::uint64_t acks_beyond = 0;             //!< acks counting more measurements than were sent (clamped)
   double max_timer_lateness_s = 0.0;         //!< wall-clock mode: worst tick-timer lateness [s]
+  std::uint64_t late_ticks = 0;              //!< wall-clock mode: ticks woken more than one period late
+  std::uint64_t commands_dropped = 0;        //!< wall-clock mode: the command queue was full
   double wall_time_s = 0.0;                  //!< from tick 0 to the last force [s]
 };
 
@@ -195,7 +209,7 @@ class TableSimRos {
   void on_ack(const std_msgs::UInt64::ConstPtr& msg);
   void on_ack_timeout(const ros::WallTimerEvent& ev);
   void on_start_poll(const ros::WallTimerEvent& ev);
-  void on_wall_tick(const ros::SteadyTimerEvent& ev);
+  static bool on_wall_tick(void* self, std::uint64_t n, double lateness_s);
   void on_shutdown_timer(const ros::WallTimerEvent& ev);
   void on_recorder_ready(const std_msgs::Bool::ConstPtr& msg);
   void on_vision_measurement(const poi_motion::VisionMeasurement::ConstPtr& msg);
@@ -231,7 +245,7 @@ class TableSimRos {
   void take_roi(double roi_m);  //!< the camera's next ROI centre, if plausible (else counted, previous kept)
   void publish_truth(const ros::Time& stamp, bool end_of_run = false);
   void log_table() const;
-  ros::Time tick_stamp(std::int64_t k) const;  //!< k h as ros::Time (the machine's time_s())
+  ros::Time tick_stamp(std::int64_t k) const;  //!< lock-step: k h (the machine's time_s()); wall clock: t0 + k h
 
   // Configuration.
   ros::NodeHandle nh_, pnh_;
@@ -282,7 +296,22 @@ class TableSimRos {
   ros::Subscriber command_sub_, ack_sub_, recorder_ready_sub_, recorder_closed_sub_,
       vision_watch_sub_, evaluator_ready_sub_, evaluation_done_sub_;
   ros::WallTimer ack_timer_, start_timer_, shutdown_timer_, pace_timer_, command_watch_timer_;
-  ros::SteadyTimer wall_tick_timer_;
+  //! Wall-clock mode: a command on its way from its callback to the loop.
+  struct CommandIn {
+    std::uint64_t tick;
+    double force_n;
+    double camera_roi_m;
+  };
+  std::unique_ptr<poi_motion::SpscQueue<CommandIn>> command_q_;
+  std::atomic<std::uint64_t> ack_in_{0};       //!< wall clock: the latest vision/ack count
+  std::uint64_t last_ack_in_ = 0;              //!< the loop's: the count last handled
+  std::atomic<bool> vision_answered_{false};   //!< wall clock: a measurement came since the last tick
+  std::unique_ptr<ros::CallbackQueue> command_queue_;  //!< wall clock: the commands' own queue
+  std::unique_ptr<ros::AsyncSpinner> command_spinner_;
+  // Wall-clock mode: the machine's real-time loop (stopped and joined first).
+  std::unique_ptr<poi_motion::RealtimeLoop> rt_;
+  std::thread rt_thread_;
+  ros::Time start_ros_;  //!< ROS time of tick 0
   std::atomic<std::uint64_t> callback_errors_{0};  //!< exceptions caught in callbacks (guard_callback)
 };
 

@@ -1,5 +1,7 @@
 #include "poi_motion_ros/table_sim_ros.hpp"
 
+#include <ros/callback_queue.h>
+
 #include "poi_motion_ros/callback_guard.hpp"
 
 #include <algorithm>
@@ -96,6 +98,9 @@ TableSimOptions TableSimRos::read_options(const ros::NodeHandle& pnh) {
   o.command_timeout_ticks = optional_param(pnh, "command_timeout_ticks", o.command_timeout_ticks, "an integer");
   o.command_wait_s = optional_param(pnh, "command_wait_s", o.command_wait_s, "a number of seconds");
   o.controller_node = optional_param<std::string>(pnh, "controller_node", o.controller_node, "a node name");
+  o.rt_priority = optional_param(pnh, "rt_priority", o.rt_priority, "an integer", 0, 99);
+  o.rt_cpu = optional_param(pnh, "rt_cpu", o.rt_cpu, "an integer", -1, 1023);
+  o.rt_lock_memory = optional_param(pnh, "rt_lock_memory", o.rt_lock_memory, "a bool");
   o.validate(pnh.getNamespace() + "/");
   return o;
 }
@@ -164,7 +169,19 @@ TableSimRos::TableSimRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh
   applied_pub_ = nh_.advertise<poi_motion::AppliedForce>("applied_force", 65536);
   diagnostics_pub_ = nh_.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
   tf_broadcaster_ = std::make_unique<tf2_ros::TransformBroadcaster>();
-  command_sub_ = nh_.subscribe("command", kQueue, &TableSimRos::on_command, this, hints);
+  // Wall-clock mode: the commands on a callback queue and thread of their own
+  // (the drive's fieldbus), not behind the other callbacks of the process.
+  ros::NodeHandle cnh(nh_);
+  if (!opt_.lockstep) {
+    command_queue_ = std::make_unique<ros::CallbackQueue>();
+    cnh.setCallbackQueue(command_queue_.get());
+  }
+  command_sub_ = cnh.subscribe("command", kQueue, &TableSimRos::on_command, this, hints);
+  if (!opt_.lockstep) {
+    command_q_ = std::make_unique<poi_motion::SpscQueue<CommandIn>>(1024);
+    command_spinner_ = std::make_unique<ros::AsyncSpinner>(1, command_queue_.get());
+    command_spinner_->start();
+  }
   ack_sub_ = nh_.subscribe("vision/ack", kQueue, &TableSimRos::on_ack, this, hints);
   if (opt_.wait_for_evaluator) {
     evaluator_ready_sub_ = nh_.subscribe("sim/evaluator_ready", 1, &TableSimRos::on_evaluator_ready, this, hints);
@@ -195,7 +212,11 @@ TableSimRos::TableSimRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh
 }
 
 TableSimRos::~TableSimRos() {
+  // The machine's loop first: it ticks under mutex_ until it is joined.
+  if (rt_) rt_->stop();
+  if (rt_thread_.joinable()) rt_thread_.join();
   // Removes the callbacks (waiting for one in progress) before the state goes.
+  if (command_spinner_) command_spinner_->stop();
   command_sub_.shutdown();
   ack_sub_.shutdown();
   recorder_ready_sub_.shutdown();
@@ -206,7 +227,6 @@ TableSimRos::~TableSimRos() {
   ack_timer_.stop();
   start_timer_.stop();
   shutdown_timer_.stop();
-  wall_tick_timer_.stop();
 }
 
 bool TableSimRos::done() const {
@@ -241,7 +261,11 @@ TableSimStats TableSimRos::current_stats() const {
 
 void TableSimRos::on_command(const ros::MessageEvent<poi_motion::ForceCommand const>& ev) {
   guard_callback("table_sim", "command", &callback_errors_, [&] {
-    std::lock_guard<std::mutex> lock(mutex_);
+    // Wall-clock mode: the machine's loop must not wait for this thread (a
+    // callback holding its lock while preempted delayed a tick by 1.4 ms), so
+    // the command goes into a lock-free queue, taken at the loop's next tick.
+    std::unique_lock<std::mutex> lock(mutex_, std::defer_lock);
+    if (opt_.lockstep) lock.lock();
     // Like a drive on its fieldbus, one master: the controller's commands
     // only.  Anyone else's (a forged flood that races the controller for
     // the tick in flight) are counted and ignored.
@@ -250,7 +274,13 @@ void TableSimRos::on_command(const ros::MessageEvent<poi_motion::ForceCommand co
       commander_ = opt_.controller_node.empty() ? from : ros::names::resolve(opt_.controller_node);
       ROS_INFO("table_sim: commands are taken from %s only", commander_.c_str());
     }
+    if (from == commander_ && !opt_.lockstep) {
+      const poi_motion::ForceCommand& c = *ev.getConstMessage();
+      command_q_->push({c.tick, c.force_n, c.camera_roi_m});  // full: counted
+      return;
+    }
     if (from != commander_) {
+      if (!opt_.lockstep) lock.lock();
       ++stats_.foreign_commands;
       if (due(&last_foreign_warning_)) {
         ROS_WARN("table_sim: ignored a command from %s (commands are taken from %s only; %llu ignored so far)",
@@ -264,6 +294,10 @@ void TableSimRos::on_command(const ros::MessageEvent<poi_motion::ForceCommand co
 
 void TableSimRos::on_ack(const std_msgs::UInt64::ConstPtr& msg) {
   guard_callback("table_sim", "ack", &callback_errors_, [&] {
+    if (!opt_.lockstep) {  // taken by the loop (no lock it would wait for)
+      ack_in_.store(msg->data, std::memory_order_release);
+      return;
+    }
     std::lock_guard<std::mutex> lock(mutex_);
     handle_ack(msg->data);
   });
@@ -279,9 +313,19 @@ void TableSimRos::on_start_poll(const ros::WallTimerEvent&) {
   poll_peers();
 }
 
-void TableSimRos::on_wall_tick(const ros::SteadyTimerEvent& ev) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  wall_tick((ev.current_real - ev.current_expected).toSec());
+bool TableSimRos::on_wall_tick(void* self, std::uint64_t n, double lateness_s) {
+  TableSimRos& t = *static_cast<TableSimRos*>(self);
+  bool go_on = false;
+  guard_callback("table_sim", "wall tick", &t.callback_errors_, [&] {
+    std::lock_guard<std::mutex> lock(t.mutex_);
+    if (n == 0) {
+      t.publish_encoder(ros::Time(0.0));  // tick 0 (begun by start_run)
+    } else {
+      t.wall_tick(lateness_s);
+    }
+    go_on = t.lifecycle_->phase() == poi_motion::RunLifecycle::Phase::kRunning;
+  });
+  return go_on;
 }
 
 void TableSimRos::on_shutdown_timer(const ros::WallTimerEvent&) {
@@ -304,6 +348,10 @@ void TableSimRos::on_shutdown_timer(const ros::WallTimerEvent&) {
 
 void TableSimRos::on_vision_measurement(const poi_motion::VisionMeasurement::ConstPtr&) {
   guard_callback("table_sim", "vision_measurement", &callback_errors_, [&] {
+    if (!opt_.lockstep) {  // taken by the loop
+      vision_answered_.store(true, std::memory_order_release);
+      return;
+    }
     std::lock_guard<std::mutex> lock(mutex_);
     consecutive_late_ = 0;  // a vision node answers: frames are waited for again
   });
@@ -422,18 +470,31 @@ void TableSimRos::poll_peers() {
 void TableSimRos::start_run() {
   ROS_INFO("table_sim: peers connected, tick 0 (%lld ticks to run)", static_cast<long long>(total_ticks_));
   start_wall_ = ros::WallTime::now();
+  start_ros_ = ros::Time::now();  // the wall clock in this mode (lock-step stamps are k h)
   schedule_->start(start_wall_.toSec());
   begin_tick(0);
   if (opt_.lockstep) {
     try_advance();
     return;
   }
-  publish_encoder(ros::Time(0.0));
-  wall_tick_timer_ = nh_.createSteadyTimer(ros::WallDuration(sc_.h_encoder_s), &TableSimRos::on_wall_tick, this);
+  // Tick 0's encoder goes out from the loop's first period, so the samples
+  // come at h from the first (the thread's start is not a gap in them).
+  poi_motion::RealtimeOptions ro;
+  ro.period_s = sc_.h_encoder_s;
+  ro.priority = opt_.rt_priority;
+  ro.cpu = opt_.rt_cpu;
+  ro.lock_memory = opt_.rt_lock_memory;
+  ro.periods = static_cast<std::uint64_t>(total_ticks_) + 1;  // tick 0's encoder, then each ends its tick and starts the next
+  rt_ = std::make_unique<poi_motion::RealtimeLoop>(ro);
+  rt_thread_ = std::thread([this] {
+    const poi_motion::RealtimeGrant g = rt_->run(&TableSimRos::on_wall_tick, this);
+    if (!g.notes.empty()) ROS_WARN("table_sim: real-time loop, best effort where refused: %s", g.notes.c_str());
+  });
 }
 
 ros::Time TableSimRos::tick_stamp(std::int64_t k) const {
-  return ros::Time(static_cast<double>(k) * sc_.h_encoder_s);
+  if (opt_.lockstep) return ros::Time(static_cast<double>(k) * sc_.h_encoder_s);
+  return start_ros_ + ros::Duration(static_cast<double>(k) * sc_.h_encoder_s);
 }
 
 void TableSimRos::begin_tick(std::int64_t k) {
@@ -613,7 +674,24 @@ void TableSimRos::handle_command(const poi_motion::ForceCommand& cmd) {
 
 void TableSimRos::wall_tick(double lateness_s) {
   if (lifecycle_->phase() != poi_motion::RunLifecycle::Phase::kRunning) return;
+  // What the callbacks left: the commands in order, the latest ack, a vision node's sign of life.
+  CommandIn in{};
+  while (command_q_->pop(in)) {
+    poi_motion::ForceCommand c;
+    c.tick = in.tick;
+    c.force_n = in.force_n;
+    c.camera_roi_m = in.camera_roi_m;
+    handle_command(c);
+  }
+  stats_.commands_dropped = command_q_->dropped();
+  const std::uint64_t acks = ack_in_.load(std::memory_order_acquire);
+  if (acks != last_ack_in_) {
+    last_ack_in_ = acks;
+    handle_ack(acks);
+  }
+  if (vision_answered_.exchange(false, std::memory_order_acq_rel)) consecutive_late_ = 0;
   stats_.max_timer_lateness_s = std::max(stats_.max_timer_lateness_s, lateness_s);
+  if (lateness_s > sc_.h_encoder_s) ++stats_.late_ticks;
   // The command of the tick in flight, or the latest one held for at most
   // ~command_timeout_ticks (the drive's watchdog: then 0 N).
   double force_n = 0.0;
@@ -631,12 +709,11 @@ void TableSimRos::wall_tick(double lateness_s) {
   }
   if (!have_command_ || static_cast<std::int64_t>(last_command_.tick) != k_) ++stats_.missed_commands;
   if (end_tick(force_n, have_command_, have_command_ ? last_command_.tick : 0)) {
-    wall_tick_timer_.stop();
     finish();
     return;
   }
   begin_tick(k_ + 1);
-  publish_encoder(ros::Time((ros::WallTime::now() - start_wall_).toSec()));
+  publish_encoder(ros::Time((ros::WallTime::now() - start_wall_).toSec()));  // /clock, if any: wall time since tick 0
 }
 
 bool TableSimRos::end_tick(double force_n, bool have_command, std::uint64_t command_tick) {
@@ -696,6 +773,11 @@ void TableSimRos::publish_diagnostics() {
   st.values.push_back(diag_kv("acks beyond the measurements sent", counts.acks_beyond));
   st.values.push_back(diag_kv("refused ROI requests", counts.bad_rois));
   st.values.push_back(diag_kv("mode", opt_.lockstep ? "lock-step" : "wall clock"));
+  if (!opt_.lockstep) {
+    st.values.push_back(diag_kv("late ticks (> one period)", counts.late_ticks));
+    st.values.push_back(diag_kv("commands dropped (queue full)", counts.commands_dropped));
+    st.values.push_back(diag_kv("worst tick lateness [us]", counts.max_timer_lateness_s * 1e6));
+  }
   std::ostringstream msg;
   const auto add = [&msg](std::uint64_t n, const char* what) {
     if (n > 0) msg << (msg.tellp() > 0 ? "; " : "") << n << " " << what;
