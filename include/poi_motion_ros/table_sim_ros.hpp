@@ -68,7 +68,9 @@
 // Wall-clock mode (~lockstep false): the machine ticks on a real-time loop of
 // its own (poi_motion::RealtimeLoop: absolute deadlines every h_encoder on
 // CLOCK_MONOTONIC, SCHED_FIFO at ~rt_priority when granted, ~rt_cpu,
-// ~rt_lock_memory), one tick per period with the latest command received (a
+// ~rt_lock_memory), tick 0 held (its encoder sample sent again every 5 ms)
+// until the controller answers it, then one tick per period with the latest
+// command received (a
 // command that has not arrived for the tick is counted missed and the
 // previous force is held, for at most ~command_timeout_ticks: then the
 // watchdog applies 0 N; a command for a tick not yet published is refused).
@@ -305,6 +307,9 @@ class TableSimRos {
   std::unique_ptr<poi_motion::SpscQueue<CommandIn>> command_q_;
   std::atomic<std::uint64_t> ack_in_{0};       //!< wall clock: the latest vision/ack count
   std::uint64_t last_ack_in_ = 0;              //!< the loop's: the count last handled
+  bool controller_answered_ = false;           //!< wall clock: tick 0's command came (the machine ticks)
+  std::uint64_t tick0_sent_ = 0;               //!< wall clock: tick 0's encoder sample sent so far
+  static constexpr std::uint64_t kTick0ResendTicks = 40;  //!< wall clock: tick 0 again every 5 ms until answered
   std::atomic<bool> vision_answered_{false};   //!< wall clock: a measurement came since the last tick
   std::unique_ptr<ros::CallbackQueue> command_queue_;  //!< wall clock: the commands' own queue
   std::unique_ptr<ros::AsyncSpinner> command_spinner_;

@@ -785,7 +785,15 @@ bool ControllerRos::loop_tick(double lateness_s) {
   const bool catching_up = lateness_s > h_encoder_s_ || !loop_started_;
   const std::size_t backlog =
       catching_up ? static_cast<std::size_t>(ctl_.params().supervisor.max_encoder_gap_ticks) : 0;
+  bool repeat = false;
   while (encoder_q_->pop(e)) {
+    if (loop_have_encoder_ && !have && e.tick == loop_last_encoder_tick_) {
+      // The latest sample again (a machine that did not get our answer sends
+      // it once more, as the simulator does with tick 0): answered again.
+      repeat = true;
+      encoder_repeats_.fetch_add(1, std::memory_order_relaxed);
+      continue;
+    }
     if ((loop_have_encoder_ || have) && e.tick <= (have ? in.tick : loop_last_encoder_tick_)) {
       encoder_stale_.fetch_add(1, std::memory_order_relaxed);
       continue;
@@ -850,7 +858,7 @@ bool ControllerRos::loop_tick(double lateness_s) {
   TickSnapshot snap = snapshot(k + loop_tick_offset_, u, stamp, stamp);
   snap.encoder_tick = loop_last_encoder_tick_;
   snap.outputs = loop_have_encoder_;  // the state estimate, every tick once the machine is there
-  snap.command = have;                // a command answers a new sample
+  snap.command = have || repeat;      // a command answers a new sample (or the latest again)
   snap.lateness_s = lateness_s;
   snap.job_generation = loop_job_generation_;
   snap.previous_tick_s = loop_previous_tick_s_;

@@ -318,8 +318,27 @@ bool TableSimRos::on_wall_tick(void* self, std::uint64_t n, double lateness_s) {
   bool go_on = false;
   guard_callback("table_sim", "wall tick", &t.callback_errors_, [&] {
     std::lock_guard<std::mutex> lock(t.mutex_);
-    if (n == 0) {
-      t.publish_encoder(ros::Time(0.0));  // tick 0 (begun by start_run)
+    if (!t.controller_answered_) {
+      // Tick 0 is held until the controller answers it (its first samples
+      // could be lost while its connection comes up, and a controller that
+      // began its job on a later tick would end its last die after the
+      // machine's last tick): sent every 5 ms, the others wait.
+      CommandIn in{};
+      while (t.command_q_->pop(in)) {
+        if (in.tick != 0) continue;
+        poi_motion::ForceCommand c;
+        c.tick = in.tick;
+        c.force_n = in.force_n;
+        c.camera_roi_m = in.camera_roi_m;
+        t.handle_command(c);
+        t.controller_answered_ = true;
+        ROS_INFO("table_sim: the controller answered tick 0 (sent %llu times); ticking",
+                 static_cast<unsigned long long>(t.tick0_sent_));
+      }
+      if (!t.controller_answered_ && n % kTick0ResendTicks == 0) {
+        t.publish_encoder(ros::Time(0.0));  // tick 0 (begun by start_run)
+        ++t.tick0_sent_;
+      }
     } else {
       t.wall_tick(lateness_s);
     }
@@ -478,13 +497,14 @@ void TableSimRos::start_run() {
     return;
   }
   // Tick 0's encoder goes out from the loop's first period, so the samples
-  // come at h from the first (the thread's start is not a gap in them).
+  // come at h from the first (the thread's start is not a gap in them), and
+  // again until the controller answers it.
   poi_motion::RealtimeOptions ro;
   ro.period_s = sc_.h_encoder_s;
   ro.priority = opt_.rt_priority;
   ro.cpu = opt_.rt_cpu;
   ro.lock_memory = opt_.rt_lock_memory;
-  ro.periods = static_cast<std::uint64_t>(total_ticks_) + 1;  // tick 0's encoder, then each ends its tick and starts the next
+  ro.periods = 0;  // until the run ends (tick 0 waits for its answer; then each ends its tick and starts the next)
   rt_ = std::make_unique<poi_motion::RealtimeLoop>(ro);
   rt_thread_ = std::thread([this] {
     const poi_motion::RealtimeGrant g = rt_->run(&TableSimRos::on_wall_tick, this);
