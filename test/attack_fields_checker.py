@@ -167,7 +167,7 @@ class AttackFields(unittest.TestCase):
                         break
                 except rospy.ServiceException:
                     pass
-                time.sleep(0.05)
+                time.sleep(0.01)
             g.wait(lambda: not (g.sup and g.sup[-1].state in (2, 3)), 2.0)
             faults.append((case_id, reason))
             return reason
