@@ -7,21 +7,28 @@ priority and memory locking:
     the wake-up lateness of a thread that does nothing else;
   - poi_rt_loop: the whole controller loop on the synthetic machine on
     poi_motion's real-time loop (absolute deadlines, SCHED_FIFO when granted);
+  - with --ros, the ROS wall-clock mode (simulator and controller each on a
+    real-time loop of their own; the controller as a nodelet, then as a
+    node), the job lasting as many ticks, with `rostopic hz /encoder` beside
+    it: the controller's own lateness figures from its /diagnostics;
 idle and again under load (LOAD busy-loop processes, one per core by
 default), and prints one row per run: p50 / p99 / p99.9 / max lateness, the
 wake-ups later than one period (misses) and their share, with our loop's
 ratio to cyclictest's p99 and misses, and the load average.  A benchmark,
 not a test: the numbers depend on the machine and its load.
 
-usage: bench_realtime.py [--periods N] [--priority P] [--period-us U] [--load K] [--no-load] [--poi-rt-loop PATH]
+usage: bench_realtime.py [--periods N] [--priority P] [--period-us U] [--load K] [--no-load] [--ros]
+                         [--poi-rt-loop PATH]
 """
 import argparse
 import json
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
+import tempfile
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -80,6 +87,98 @@ def run_poi(exe, periods, priority, scenario):
             "never": j["dies_never_settled"]}
 
 
+def ros_scenario(folder, dies):
+    path = os.path.join(folder, "bench_ros_rt_%d.yaml" % dies)
+    offsets = [20, 15, 10, 5, 0, 5, 10, 15]
+    with open(path, "w") as f:
+        f.write("name: \"ROS wall-clock benchmark, %d dies\"\nseed: 1\nsimulation: {machine: synthetic}\n" % dies)
+        f.write("dies: {offsets_um: [%s]}\n" % ", ".join(str(offsets[i % len(offsets)]) for i in range(dies)))
+    return path
+
+
+def run_ros(periods, priority, nodelets, folder):
+    """One ROS run in a process of its own (rospy joins one master per process)."""
+    out = subprocess.run(["/usr/bin/python3", os.path.abspath(__file__), "--ros-one",
+                          "nodelets" if nodelets else "nodes", "--periods", str(periods), "--priority", str(priority)],
+                         capture_output=True, text=True, timeout=periods * 125e-6 * 4 + 300)
+    if out.returncode != 0:
+        sys.exit("bench_realtime: the ROS run failed: %s" % (out.stderr.strip() or out.stdout.strip())[-2000:])
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def run_ros_here(periods, priority, nodelets, folder):
+    """The ROS wall-clock mode: simulator and controller each on their own
+    real-time loop (nodelets in one manager, or separate nodes), the job
+    lasting `periods` ticks; `rostopic hz /encoder` beside it.  Returns the
+    controller's last /diagnostics as a row, the simulator's late ticks and
+    rostopic hz's median rate."""
+    import rospy
+    from diagnostic_msgs.msg import DiagnosticArray
+    dies = max(1, periods // 400)
+    sc = ros_scenario(folder, dies)
+    env = dict(os.environ)
+    proc = subprocess.Popen(["roslaunch", "poi_motion", "experiment.launch", "scenario:=" + sc, "machine:=synthetic",
+                             "sim_time:=false", "shutdown_when_done:=false", "summary_listeners:=1",
+                             "nodelets:=" + ("true" if nodelets else "false")],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, start_new_session=True)
+    ctl, sim, hz = {}, {}, []
+    hz_proc = None
+    try:
+        time.sleep(3.0)
+        rospy.init_node("bench_realtime", anonymous=True, disable_signals=True)
+        from poi_motion.msg import TrialSummary
+        done = []
+        rospy.Subscriber("/sim/trial_summary", TrialSummary, lambda m: done.append(m.last), queue_size=1000)
+
+        def on_diag(arr):
+            for st in arr.status:
+                d = {kv.key: kv.value for kv in st.values}
+                if st.name == "poi_motion controller":
+                    ctl.clear()
+                    ctl.update(d)
+                elif st.name == "poi_motion table_sim":
+                    sim.clear()
+                    sim.update(d)
+        rospy.Subscriber("/diagnostics", DiagnosticArray, on_diag, queue_size=1000)
+        hz_proc = subprocess.Popen(["rostopic", "hz", "/encoder", "-w", "8000"], stdout=subprocess.PIPE,
+                                   stderr=subprocess.DEVNULL, text=True, start_new_session=True)
+        t0 = time.time()
+
+        def machine_done():  # the simulator's last tick is done (a faulted job never ends)
+            return sim.get("ticks done") is not None and sim.get("ticks done") == sim.get("ticks total")
+        while not any(done) and not machine_done() and time.time() - t0 < periods * 125e-6 * 3 + 120:
+            time.sleep(0.05)
+        time.sleep(0.5)
+    finally:
+        if hz_proc:
+            os.killpg(hz_proc.pid, signal.SIGINT)
+            out = hz_proc.communicate(timeout=30)[0]
+            hz = [float(m.group(1)) for m in re.finditer(r"average rate: ([0-9.]+)", out)]
+        os.killpg(proc.pid, signal.SIGINT)
+        try:
+            proc.wait(30)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(30)
+    if not ctl:
+        sys.exit("bench_realtime: no controller diagnostics from the ROS run")
+    granted = "FIFO %s, mlock %s" % ("yes" if ctl.get("SCHED_FIFO") == "true" else "no",
+                                     "yes" if ctl.get("memory locked") == "true" else "no")
+    if ctl.get("real-time refusals"):
+        granted += " (" + ctl["real-time refusals"] + ")"
+    hz_median = sorted(hz)[len(hz) // 2] if hz else float("nan")
+    return {"who": "ROS controller (%s)" % ("nodelet" if nodelets else "node"), "ticks": int(ctl["loop ticks"]),
+            "p50": float(ctl["loop lateness p50 [us]"]), "p99": float(ctl["loop lateness p99 [us]"]),
+            "p999": float(ctl["loop lateness p99.9 [us]"]), "max": float(ctl["loop lateness max [us]"]),
+            "misses": int(ctl["deadline misses"]), "granted": granted,
+            "extra": "encoder %.0f Hz (rostopic hz, median of %d windows; %+.2f %% of 8000); periods without a "
+                     "sample %s, superseded %s; simulator late ticks %s; supervisor %s" % (
+                         hz_median, len(hz), (hz_median / 8000.0 - 1.0) * 100.0,
+                         ctl.get("periods without an encoder sample"), ctl.get("encoder samples superseded"),
+                         sim.get("late ticks (> one period)", "?"), ctl.get("supervisor state") + (
+                             "" if ctl.get("supervisor reason") in (None, "none") else " (%s)" % ctl["supervisor reason"]))}
+
+
 def start_load(k):
     return [subprocess.Popen(["/usr/bin/python3", "-c", "while True: pass"], stdout=subprocess.DEVNULL,
                              stderr=subprocess.DEVNULL) for _ in range(k)]
@@ -101,7 +200,15 @@ def main(argv):
     ap.add_argument("--no-load", action="store_true", help="idle only")
     ap.add_argument("--poi-rt-loop", default=None)
     ap.add_argument("--scenario", default=os.path.join(HERE, "..", "config", "scenario1_hv1.yaml"))
+    ap.add_argument("--ros-one", choices=["nodelets", "nodes"], help=argparse.SUPPRESS)
+    ap.add_argument("--ros", action="store_true",
+                    help="also the ROS wall-clock mode (controller nodelet and node; needs a sourced workspace and "
+                         "no ROS master running)")
     a = ap.parse_args(argv)
+    if a.ros_one:
+        with tempfile.TemporaryDirectory() as tmp:
+            print(json.dumps(run_ros_here(a.periods, a.priority, a.ros_one == "nodelets", tmp)))
+        return 0
     if a.period_us != 125:
         sys.exit("bench_realtime: poi_rt_loop runs at the scenario's 125 us encoder period; --period-us must be 125")
     if not shutil.which("cyclictest"):
@@ -119,13 +226,23 @@ def main(argv):
             la_c = os.getloadavg()[0]
             p = run_poi(exe, a.periods, a.priority, scenario)
             la_p = os.getloadavg()[0]
+            ros = []
+            if a.ros:
+                with tempfile.TemporaryDirectory() as tmp:
+                    for nodelets in (True, False):
+                        r = run_ros(a.periods, a.priority, nodelets, tmp)
+                        r.update(load=os.getloadavg()[0])
+                        ros.append(r)
         finally:
             stop_load(load)
         c.update(cond=cond, load=la_c)
         p.update(cond=cond, load=la_p)
-        p["ratio_p99"] = p["p99"] / c["p99"] if c["p99"] > 0 else float("inf")
-        p["ratio_misses"] = p["misses"] / c["misses"] if c["misses"] > 0 else (0.0 if p["misses"] == 0 else float("inf"))
-        rows += [c, p]
+        for r in [p] + ros:
+            r["cond"] = cond
+            r["ratio_p99"] = r["p99"] / c["p99"] if c["p99"] > 0 else float("inf")
+            r["ratio_misses"] = r["misses"] / c["misses"] if c["misses"] > 0 else (
+                0.0 if r["misses"] == 0 else float("inf"))
+        rows += [c, p] + ros
     print("period %d us, priority %d, %d ticks per run, load: %s" % (
         a.period_us, a.priority, a.periods, "none" if a.no_load else "%d busy-loop processes (python3)" % a.load))
     print("| condition | who | ticks | p50 us | p99 us | p99.9 us | max us | misses (> 1 period) | share | p99 / cyclictest | misses / cyclictest | load avg | granted |")
@@ -135,6 +252,9 @@ def main(argv):
             r["cond"], r["who"], r["ticks"], r["p50"], r["p99"], r["p999"], r["max"], r["misses"],
             r["misses"] / max(1, r["ticks"]), "%.2f" % r["ratio_p99"] if "ratio_p99" in r else "–",
             "%.2f" % r["ratio_misses"] if "ratio_misses" in r else "–", r["load"], r["granted"]))
+    for r in rows:
+        if r.get("extra"):
+            print("note: %s, %s: %s" % (r["cond"], r["who"], r["extra"]))
     for r in rows:
         if r["who"] == "poi_rt_loop" and r.get("never"):
             print("note: %s run: %d of %d dies never settled within 1 um" % (r["cond"], r["never"], r["dies"]))

@@ -62,37 +62,6 @@ def poi_run_wall(poi_run, scenario, machine):
     return time.perf_counter() - t0
 
 
-def wall_clock_jitter(scenario):
-    """Runs the wall-clock mode and returns the controller's last diagnostic values."""
-    import rospy
-    from diagnostic_msgs.msg import DiagnosticArray
-    proc = subprocess.Popen(["roslaunch", "poi_motion", "experiment.launch", "scenario:=" + scenario,
-                             "machine:=synthetic", "sim_time:=false", "shutdown_when_done:=false",
-                             "summary_listeners:=1"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    last = {}
-    try:
-        time.sleep(2.0)
-        rospy.init_node("bench_ros_loop", anonymous=True, disable_signals=True)
-        from poi_motion.msg import TrialSummary
-        done = []
-        rospy.Subscriber("/sim/trial_summary", TrialSummary, lambda m: done.append(m.last), queue_size=100)
-
-        def on_diag(arr):
-            for st in arr.status:
-                if st.name == "poi_motion controller":
-                    last.clear()
-                    last.update({kv.key: kv.value for kv in st.values})
-        rospy.Subscriber("/diagnostics", DiagnosticArray, on_diag, queue_size=100)
-        t0 = time.time()
-        while not any(done) and time.time() - t0 < 300:
-            time.sleep(0.05)
-        time.sleep(0.3)
-    finally:
-        proc.terminate()
-        proc.wait(30)
-    return last
-
-
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--dies", type=int, default=40, help="dies per synthetic run (400 ticks each; default 40)")
@@ -136,14 +105,7 @@ def main():
         print("%-9s %-34s %12.1f" % ("-", "render + localise (poi_run) /frame", compute_per_frame * 1e6))
 
         print()
-        d = wall_clock_jitter(scenario_file(tmp, 5, "synthetic"))
-        if d:
-            print("wall-clock mode (synthetic, 5 dies, nodelets): tick jitter p50 %s us, p99 %s us, max %s us over %s "
-                  "periods; %s deadline misses; worst callback %s us" % (
-                      d.get("tick jitter p50 [us]"), d.get("tick jitter p99 [us]"), d.get("tick jitter max [us]"),
-                      d.get("tick jitter samples"), d.get("deadline misses"), d.get("callback max [us]")))
-        else:
-            print("wall-clock mode: no controller diagnostics received")
+        print("wall-clock mode: scripts/bench_realtime.py --ros (its lateness and misses against cyclictest's)")
 
 
 if __name__ == "__main__":
