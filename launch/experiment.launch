@@ -11,6 +11,8 @@
   <arg name="seed" default="1"/>
   <arg name="h_vision_ms" default=""/>          <!-- empty: the scenario's -->
   <arg name="wall_clock_encoder_gap_ticks" default="80"/>  <!-- sim_time false: the controller's encoder window (10 ms) -->
+  <arg name="controller_rt_cpu" default="-1"/>  <!-- sim_time false: pin the controller's real-time loop to this CPU (-1: none) -->
+  <arg name="sim_rt_cpu" default="-1"/>         <!-- sim_time false: pin the simulator's real-time loop to this CPU (-1: none) -->
   <arg name="fusion" default=""/>               <!-- larsen | repropagate; empty: the scenario's -->
   <arg name="bias" default=""/>                 <!-- augmented | threshold | threshold_literal | none -->
   <arg name="nodelets" default="true"/>
@@ -54,6 +56,7 @@
         <param name="seed" value="$(arg seed)"/>
         <param name="h_vision_ms" value="$(arg h_vision_ms)"/>
         <param name="lockstep" value="$(arg sim_time)"/>
+        <param name="rt_cpu" value="$(arg sim_rt_cpu)"/>
         <param name="shutdown_when_done" value="$(arg shutdown_when_done)"/>
         <param name="wait_for_evaluator" value="true"/>
         <param name="wait_for_recorder" value="$(arg record)"/>
@@ -88,6 +91,7 @@
         <param name="wall_clock" value="$(eval not sim_time)"/>
         <!-- wall clock: the ROS transport stalls for a few ms now and then on a machine without a real-time kernel -->
         <param if="$(eval not sim_time)" name="max_encoder_gap_ticks" value="$(arg wall_clock_encoder_gap_ticks)"/>
+        <param name="rt_cpu" value="$(arg controller_rt_cpu)"/>
         <param name="job" value="goal"/>
       </node>
     </group>
@@ -99,6 +103,7 @@
         <param name="seed" value="$(arg seed)"/>
         <param name="h_vision_ms" value="$(arg h_vision_ms)"/>
         <param name="lockstep" value="$(arg sim_time)"/>
+        <param name="rt_cpu" value="$(arg sim_rt_cpu)"/>
         <param name="shutdown_when_done" value="$(arg shutdown_when_done)"/>
         <param name="wait_for_evaluator" value="true"/>
         <param name="wait_for_recorder" value="$(arg record)"/>
@@ -130,6 +135,7 @@
         <param name="wall_clock" value="$(eval not sim_time)"/>
         <!-- wall clock: the ROS transport stalls for a few ms now and then on a machine without a real-time kernel -->
         <param if="$(eval not sim_time)" name="max_encoder_gap_ticks" value="$(arg wall_clock_encoder_gap_ticks)"/>
+        <param name="rt_cpu" value="$(arg controller_rt_cpu)"/>
         <param name="job" value="goal"/>
       </node>
     </group>

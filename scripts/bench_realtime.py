@@ -96,10 +96,14 @@ def ros_scenario(folder, dies):
     return path
 
 
+CPUS = [-1, -1]  # --ros-cpus: the controller's and the simulator's loop CPUs
+
+
 def run_ros(periods, priority, nodelets, folder):
     """One ROS run in a process of its own (rospy joins one master per process)."""
     out = subprocess.run(["/usr/bin/python3", os.path.abspath(__file__), "--ros-one",
-                          "nodelets" if nodelets else "nodes", "--periods", str(periods), "--priority", str(priority)],
+                          "nodelets" if nodelets else "nodes", "--periods", str(periods), "--priority", str(priority),
+                          "--ros-cpus", "%d,%d" % tuple(CPUS)],
                          capture_output=True, text=True, timeout=periods * 125e-6 * 4 + 300)
     if out.returncode != 0:
         sys.exit("bench_realtime: the ROS run failed: %s" % (out.stderr.strip() or out.stdout.strip())[-2000:])
@@ -119,7 +123,8 @@ def run_ros_here(periods, priority, nodelets, folder):
     env = dict(os.environ)
     proc = subprocess.Popen(["roslaunch", "poi_motion", "experiment.launch", "scenario:=" + sc, "machine:=synthetic",
                              "sim_time:=false", "shutdown_when_done:=false", "summary_listeners:=1",
-                             "nodelets:=" + ("true" if nodelets else "false")],
+                             "nodelets:=" + ("true" if nodelets else "false"),
+                             "controller_rt_cpu:=%d" % CPUS[0], "sim_rt_cpu:=%d" % CPUS[1]],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, start_new_session=True)
     ctl, sim, hz = {}, {}, []
     hz_proc = None
@@ -201,10 +206,17 @@ def main(argv):
     ap.add_argument("--poi-rt-loop", default=None)
     ap.add_argument("--scenario", default=os.path.join(HERE, "..", "config", "scenario1_hv1.yaml"))
     ap.add_argument("--ros-one", choices=["nodelets", "nodes"], help=argparse.SUPPRESS)
+    ap.add_argument("--ros-cpus", default="-1,-1",
+                    help="with --ros: CONTROLLER,SIMULATOR CPUs to pin the two real-time loops to (-1: none)")
     ap.add_argument("--ros", action="store_true",
                     help="also the ROS wall-clock mode (controller nodelet and node; needs a sourced workspace and "
                          "no ROS master running)")
     a = ap.parse_args(argv)
+    try:
+        CPUS[:] = [int(v) for v in a.ros_cpus.split(",")]
+        assert len(CPUS) == 2 and all(-1 <= c < 1024 for c in CPUS)
+    except (ValueError, AssertionError):
+        sys.exit("bench_realtime: --ros-cpus %r: must be two CPU numbers in [-1, 1023], e.g. 1,0" % a.ros_cpus)
     if a.ros_one:
         with tempfile.TemporaryDirectory() as tmp:
             print(json.dumps(run_ros_here(a.periods, a.priority, a.ros_one == "nodelets", tmp)))
