@@ -87,6 +87,20 @@ def run_poi(exe, periods, priority, scenario):
             "never": j["dies_never_settled"]}
 
 
+def process_rss_kb(pattern):
+    """VmRSS [kB] of the (first) process whose command line contains `pattern`, 0 if none."""
+    out = subprocess.run(["pgrep", "-f", pattern], capture_output=True, text=True).stdout.split()
+    for pid in out:
+        try:
+            with open("/proc/%s/status" % pid) as f:
+                for line in f:
+                    if line.startswith("VmRSS:"):
+                        return int(line.split()[1])
+        except OSError:
+            continue
+    return 0
+
+
 def ros_scenario(folder, dies):
     path = os.path.join(folder, "bench_ros_rt_%d.yaml" % dies)
     offsets = [20, 15, 10, 5, 0, 5, 10, 15]
@@ -151,8 +165,16 @@ def run_ros_here(periods, priority, nodelets, folder):
 
         def machine_done():  # the simulator's last tick is done (a faulted job never ends)
             return sim.get("ticks done") is not None and sim.get("ticks done") == sim.get("ticks total")
+        rss = []  # the controller's process: VmRSS [kB] every 5 s (a soak shows growth)
+        pattern = "poi_manager" if nodelets else "controller_node"
+        next_rss = time.time() + 5.0
         while not any(done) and not machine_done() and time.time() - t0 < periods * 125e-6 * 3 + 120:
             time.sleep(0.05)
+            if time.time() >= next_rss:
+                next_rss += 5.0
+                r = process_rss_kb(pattern)
+                if r:
+                    rss.append(r)
         time.sleep(0.5)
     finally:
         if hz_proc:
@@ -176,7 +198,10 @@ def run_ros_here(periods, priority, nodelets, folder):
             "p50": float(ctl["loop lateness p50 [us]"]), "p99": float(ctl["loop lateness p99 [us]"]),
             "p999": float(ctl["loop lateness p99.9 [us]"]), "max": float(ctl["loop lateness max [us]"]),
             "misses": int(ctl["deadline misses"]), "granted": granted,
-            "extra": "encoder %.0f Hz (rostopic hz, median of %d windows; %+.2f %% of 8000); periods without a "
+            "rss_kb": rss,
+            "extra": ("controller process VmRSS %d kB at 5 s, %d kB at most, %d kB at the end; " % (
+                rss[0], max(rss), rss[-1]) if rss else "") +
+                     "encoder %.0f Hz (rostopic hz, median of %d windows; %+.2f %% of 8000); periods without a "
                      "sample %s, superseded %s; simulator late ticks %s; supervisor %s" % (
                          hz_median, len(hz), (hz_median / 8000.0 - 1.0) * 100.0,
                          ctl.get("periods without an encoder sample"), ctl.get("encoder samples superseded"),
