@@ -133,6 +133,8 @@ def run_ros_here(periods, priority, nodelets, folder):
     import rospy
     from diagnostic_msgs.msg import DiagnosticArray
     dies = max(1, periods // 400)
+    if dies > 10000:
+        sys.exit("bench_realtime: --periods %d: a scenario holds at most 10000 dies (4 000 000 ticks)" % periods)
     sc = ros_scenario(folder, dies)
     env = dict(os.environ)
     proc = subprocess.Popen(["roslaunch", "poi_motion", "experiment.launch", "scenario:=" + sc, "machine:=synthetic",
@@ -169,6 +171,9 @@ def run_ros_here(periods, priority, nodelets, folder):
         pattern = "poi_manager" if nodelets else "controller_node"
         next_rss = time.time() + 5.0
         while not any(done) and not machine_done() and time.time() - t0 < periods * 125e-6 * 3 + 120:
+            if proc.poll() is not None:
+                sys.exit("bench_realtime: the launch ended early (exit %s): a required node died (see "
+                         "~/.ros/log/latest)" % proc.returncode)
             time.sleep(0.05)
             if time.time() >= next_rss:
                 next_rss += 5.0

@@ -70,6 +70,9 @@ class EvaluatorRos {
     poi_motion::ControllerTask task;
     std::int64_t first = 0, ticks = 0;  //!< [first, first + ticks)
   };
+  //! With no die pending: drops what is older than two iterations.
+  template <class Map>
+  void trim_idle(Map* m);
   static constexpr std::size_t kMaxBuffered = 4000000;  //!< ticks of truth or estimates kept (~8 min at 8 kHz)
 
   void on_task(const poi_motion::ControllerTask::ConstPtr& m);

@@ -90,6 +90,7 @@ void EvaluatorRos::on_estimate(const poi_motion::StateEstimate::ConstPtr& m) {
       ++dropped_;
     }
     z_hat_[static_cast<std::int64_t>(m->tick)] = m->z_hat_m;
+    trim_idle(&z_hat_);
     score_ready();
   });
 }
@@ -102,12 +103,24 @@ void EvaluatorRos::on_truth(const poi_motion::SimTruth::ConstPtr& m) {
       ++dropped_;
     }
     truth_[static_cast<std::int64_t>(m->tick)] = m;
+    trim_idle(&truth_);
     if (m->end_of_run && !end_seen_) {
       end_seen_ = true;
       grace_timer_ = nh_.createWallTimer(ros::WallDuration(1.0), &EvaluatorRos::on_grace, this, /*oneshot=*/true);
     }
     score_ready();
   });
+}
+
+template <class Map>
+void EvaluatorRos::trim_idle(Map* m) {
+  // No die waiting to be scored (the job is held by a supervisor fault, or
+  // done): keep two iterations' ticks, enough for a task that comes after
+  // the first samples of its die, not the whole run (a held job made the
+  // process grow by 3 MB/s in a wall-clock soak).
+  if (!pending_.empty() || m->empty()) return;
+  const std::int64_t keep_from = m->rbegin()->first - 2 * static_cast<std::int64_t>(sc_.ticks_per_iteration());
+  m->erase(m->begin(), m->lower_bound(keep_from));
 }
 
 bool EvaluatorRos::true_position(std::int64_t k, std::uint32_t die, double* x) const {
