@@ -42,13 +42,17 @@ FLOOD = ("table_sim_ros.cpp TableSimRos::handle_command (lock-step): the first c
          "from any publisher; forged commands for the coming ticks queued ahead of the controller's take those "
          "ticks (clamped 1e6 N and NaN -> 0 N applied), and the simulated drive has no travel limit of its own "
          "(SimulatedMachine::apply_force), so the supervisor's fault cannot stop the table")
-SPIRAL = ("poi_controller.cpp PoiController::reset_fault / begin_die: while in a fault the job holds (no die begins) but "
-          "the machine's dies go on; once the lags of the faults so far add up to more than "
-          "encoder_following_error_max_m (1 mm, ~4.5 pitches), every granted reset is followed by an encoder "
-          "following-error fault that grows by about one pitch per die, and the job never resumes")
+# A fault that every reset re-raises.  The spiral once seen here was an
+# encoder sample 5 mm off (enc_pos_step_5mm): taken by the filter, it threw
+# the velocity estimate past its limit and the offset estimate 215 um off, so
+# the reset faulted again (die offset implausible) until the NIS window
+# emptied.  The filter's encoder plausibility gate (estimator.encoder_gate_um)
+# now refuses such a sample (test_supervised_loop, AnEncoderGlitchIsGated...).
+SPIRAL = ("poi_controller.cpp PoiController::reset_fault: a granted reset is followed by a new fault at once: "
+          "the estimator's state is still corrupted by the attack")
 U63, U64MAX = 2 ** 63, 2 ** 64 - 1
 # The controller's counters of encoder samples it did not run as given.
-ENC_KEYS = ["encoder samples rejected", "encoder stale", "encoder repeats answered", "encoder jumps",
+ENC_KEYS = ["encoder samples rejected", "encoder samples gated (implausible jump)", "encoder stale", "encoder repeats answered", "encoder jumps",
             "encoder samples refused", "encoder stamps refused", "encoder bad stamps"]
 # What becomes of a measurement: fused, or one of these (a name the
 # controller may add later is matched by its words, see vision_counted()).
@@ -387,9 +391,10 @@ class AttackFields(unittest.TestCase):
 
         # --- last, the cases that fault the supervisor: each fault holds the job while the
         # machine's dies go on, and the lags add up (see reset_after_long_fault) ---
-        case("enc_pos_step_5mm", "EncoderSample tick k+1, position_m +5 mm (plausible, wrong)",
-             "no runaway (a following-error fault and a reset allowed)",
-             held("/table_sim", lambda m: (enc_pub, at(m, position_m=m.position_m + 5e-3))), ENC_KEYS, None)
+        case("enc_pos_step_5mm", "EncoderSample tick k+1, position_m +5 mm (inside the travel, wrong)",
+             "gated as implausible (run as missing), counted; no fault",
+             held("/table_sim", lambda m: (enc_pub, at(m, position_m=m.position_m + 5e-3))), ENC_KEYS, 1,
+             allow_fault=False, need=("encoder samples gated (implausible jump)", 1))
         case("enc_tick_plus_9", "EncoderSample tick k+1+9 (just past the 8-tick window)",
              "refused: encoder jumps +1, supervisor fault (hold), reset",
              held("/table_sim", lambda m: (enc_pub, enc(m.tick + 10, m.position_m))), ENC_KEYS + ["encoder gaps"], 1,

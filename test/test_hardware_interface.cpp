@@ -104,6 +104,7 @@ void expect_same_run(const ViaInterface& v, const RunResult& ref) {
   EXPECT_EQ(v.diagnostics.frames_fused, ref.diagnostics.frames_fused);
   EXPECT_EQ(v.diagnostics.frames_gated, ref.diagnostics.frames_gated);
   EXPECT_GT(v.diagnostics.frames_fused, 0u);
+  EXPECT_EQ(v.diagnostics.encoder_gated, 0u) << "the encoder gate fired on the machine's own motion";
 }
 
 }  // namespace

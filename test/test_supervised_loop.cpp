@@ -5,12 +5,18 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <limits>
 #include <sstream>
 #include <string>
+#include <vector>
 
+#include "poi_motion/control/poi_controller.hpp"
 #include "poi_motion/experiment/closed_loop.hpp"
 #include "poi_motion/experiment/scenario.hpp"
+#include "poi_motion/experiment/simulated_hardware.hpp"
 #include "poi_motion/experiment/simulated_machine.hpp"
+#include "poi_motion/rt/hardware_interface.hpp"
 #include "poi_motion/validation.hpp"
 
 using namespace poi_motion;
@@ -57,6 +63,7 @@ TEST(SupervisedLoop, NoFaultAndNothingSkippedOnThePromisedScenarios) {
       EXPECT_NE(r.supervisor_state, SupervisorState::kFault) << f << " seed " << seed;
       EXPECT_EQ(r.learning_skipped, 0u) << f << " seed " << seed;
       EXPECT_EQ(r.updates_refused, 0u) << f << " seed " << seed;
+      EXPECT_EQ(r.diagnostics.encoder_gated, 0u) << f << " seed " << seed << ": the encoder gate fired on motion";
     }
   }
 }
@@ -142,7 +149,9 @@ TEST(SupervisedLoop, ACameraOnTheWrongDieEndsWithoutARunaway) {
 // the offset afresh (mean 0): the supervisor is ok again and the offset
 // estimate is back within its window.
 TEST(SupervisedLoop, AResetAfterTheWrongDieAcquiresTheOffsetAfresh) {
-  Scenario sc = parse_scenario("dies: {offsets_um: [0, 0, 0, 0, 0, 0, 0, 0]}\n");
+  // The encoder here reads 0 whatever the force: a stalled axis, which the
+  // encoder gate would fault on first (AStalledAxisFaultsAsAnImplausibleEncoder).
+  Scenario sc = parse_scenario("dies: {offsets_um: [0, 0, 0, 0, 0, 0, 0, 0]}\nestimator: {encoder_gate_um: 0}\n");
   PoiController ctl(sc.controller_params());
   ctl.start_job(sc.die_nominals_m());
   double z = 0.0;
@@ -162,6 +171,141 @@ TEST(SupervisedLoop, AResetAfterTheWrongDieAcquiresTheOffsetAfresh) {
   EXPECT_LT(std::fabs(ctl.estimator().poi_offset_m()), 1e-6);
   EXPECT_TRUE(ctl.supervisor().state() == SupervisorState::kOk ||
               ctl.supervisor().state() == SupervisorState::kDegraded);
+}
+
+namespace {
+
+//! The machine's encoder with a fault: from tick `from` for `ticks` ticks
+//! (< 0: for good) the reading is off by `offset_m` (a burst on the link, a
+//! read-head glitch, a re-referenced scale); `nan_instead` reads NaN there.
+class FaultyEncoder final : public HardwareInterface {
+ public:
+  FaultyEncoder(SimulatedHardware& hw, std::uint64_t from, std::int64_t ticks, double offset_m, bool nan_instead)
+      : hw_(hw), from_(from), ticks_(ticks), offset_m_(offset_m), nan_(nan_instead) {}
+  void read(std::uint64_t k, SensorReadings& out) noexcept override {
+    hw_.read(k, out);
+    table_m = out.encoder_m;
+    if (k >= from_ && (ticks_ < 0 || k < from_ + static_cast<std::uint64_t>(ticks_))) {
+      out.encoder_m = nan_ ? std::numeric_limits<double>::quiet_NaN() : out.encoder_m + offset_m_;
+    }
+  }
+  void write(const ActuatorCommand& cmd) noexcept override { hw_.write(cmd); }
+  double table_m = 0.0;  //!< the true encoder reading of the last period
+
+ private:
+  SimulatedHardware& hw_;
+  std::uint64_t from_;
+  std::int64_t ticks_;
+  double offset_m_;
+  bool nan_;
+};
+
+struct FaultRun {
+  std::vector<double> z_hat;  //!< every tick's estimate
+  std::uint64_t gated = 0, reanchors = 0, faults = 0;
+  double worst_table_m = 0.0;  //!< max |true encoder reading|
+};
+
+FaultRun run_with_encoder_fault(const Scenario& sc, std::uint64_t from, std::int64_t ticks, double offset_m,
+                                bool nan_instead, std::int64_t reset_after_ticks = -1) {
+  PoiController ctl(sc.controller_params());
+  ctl.start_job(sc.die_nominals_m());
+  SimulatedHardware hw(sc, 5, ctl.roi_request_m(), {});
+  FaultyEncoder enc(hw, from, ticks, offset_m, nan_instead);
+  FaultRun out;
+  SensorReadings r;
+  std::int64_t in_fault = 0;
+  for (std::int64_t k = 0; k < sc.total_ticks(); ++k) {
+    control_period(enc, ctl, static_cast<std::uint64_t>(k), r);
+    out.z_hat.push_back(ctl.z_hat_m());
+    out.worst_table_m = std::max(out.worst_table_m, std::fabs(enc.table_m));
+    const SupervisorState st = ctl.supervisor().state();
+    const bool halted = st == SupervisorState::kFault || st == SupervisorState::kStopped;
+    in_fault = halted ? in_fault + 1 : 0;
+    if (in_fault == 1) ++out.faults;
+    if (reset_after_ticks >= 0 && in_fault > reset_after_ticks) ctl.reset_fault();  // the operator
+  }
+  out.gated = ctl.estimator().diagnostics().encoder_gated;
+  out.reanchors = ctl.estimator().diagnostics().encoder_reanchors;
+  return out;
+}
+
+}  // namespace
+
+// GIVEN a single encoder sample 5 mm off in the middle of a move (inside the
+// travel window, so plausible to the range checks: the attack catalogue's
+// enc_pos_step_5mm) WHEN the loop runs THEN the filter's plausibility gate
+// refuses it: no fault, and the run is the run with that sample missing, bit
+// for bit.  Without the gate the same glitch ends in a supervisor fault (it
+// had thrown the estimated velocity past its limit and the offset estimate
+// 215 um off, and the reset had faulted again).
+TEST(SupervisedLoop, AnEncoderGlitchIsGatedAsMissingNotAFault) {
+  const Scenario sc = parse_scenario(forty_dies());
+  const std::uint64_t k0 = 2 * sc.ticks_per_iteration() + 60;  // die 3, accelerating
+  const FaultRun glitch = run_with_encoder_fault(sc, k0, 1, 5e-3, false);
+  const FaultRun missing = run_with_encoder_fault(sc, k0, 1, 0.0, true);
+  EXPECT_EQ(glitch.gated, 1u);
+  EXPECT_EQ(glitch.faults, 0u);
+  EXPECT_EQ(missing.gated, 0u);
+  ASSERT_EQ(glitch.z_hat.size(), missing.z_hat.size());
+  for (std::size_t k = 0; k < glitch.z_hat.size(); ++k) ASSERT_EQ(glitch.z_hat[k], missing.z_hat[k]) << "tick " << k;
+  // A burst of 5 glitches (within the 8 ticks the supervisor tolerates missing).
+  const FaultRun burst = run_with_encoder_fault(sc, k0, 5, -40e-6, false);
+  EXPECT_EQ(burst.gated, 5u);
+  EXPECT_EQ(burst.faults, 0u);
+  // The same glitch without the gate: a fault (the oracle that the test can fail).
+  Scenario off = sc;
+  off.estimator.encoder_gate_m = 0.0;
+  const FaultRun ungated = run_with_encoder_fault(off, k0, 1, 5e-3, false);
+  EXPECT_EQ(ungated.gated, 0u);
+  EXPECT_GE(ungated.faults, 1u);
+}
+
+// GIVEN an encoder whose reading jumps by 50 um for good (a re-referenced or
+// slipped scale: more than the gate, less than the offset window) WHEN the
+// loop runs and the operator resets each fault after 100 ticks THEN the gate
+// refuses the samples until the supervisor faults (encoder lost, the drive
+// ramps down), the filter takes the encoder afresh while the fault holds
+// (one re-anchor), the reset is granted and the job goes on: one fault in
+// all, and the table never leaves the job's travel.
+TEST(SupervisedLoop, AnEncoderThatJumpsForGoodFaultsOnceAndIsReanchoredForTheReset) {
+  const Scenario sc = parse_scenario(forty_dies());
+  const std::uint64_t k0 = 5 * sc.ticks_per_iteration() + 200;
+  const FaultRun r = run_with_encoder_fault(sc, k0, -1, 50e-6, false, 100);
+  EXPECT_EQ(r.faults, 1u);
+  EXPECT_EQ(r.reanchors, 1u);
+  EXPECT_EQ(r.gated, static_cast<std::uint64_t>(sc.supervisor.max_encoder_gap_ticks + 1));
+  EXPECT_LT(r.worst_table_m, 41 * sc.pitch_m);
+  // Without the operator's reset the fault stays and no die begins; with no
+  // encoder to hold on the drive ramped to 0 N and the table coasts to rest
+  // (here 0.5 mm past die 6: no brake on the simulated axis).
+  const FaultRun held = run_with_encoder_fault(sc, k0, -1, 50e-6, false, -1);
+  EXPECT_EQ(held.faults, 1u);
+  EXPECT_EQ(held.reanchors, 1u);
+  EXPECT_LT(held.worst_table_m, 10 * sc.pitch_m);
+}
+
+// GIVEN an axis that does not move whatever the force (a drive without power,
+// a blocked table: the encoder reads 0) WHEN the job's first move begins THEN
+// the encoder disagrees more and more with the model, the gate refuses it and
+// the supervisor faults on an implausible encoder within the move's first
+// milliseconds, and ramps the command down.
+TEST(SupervisedLoop, AStalledAxisFaultsAsAnImplausibleEncoder) {
+  const Scenario sc = parse_scenario("dies: {offsets_um: [0, 0, 0, 0]}\n");
+  PoiController ctl(sc.controller_params());
+  ctl.start_job(sc.die_nominals_m());
+  int k = 0;
+  const auto running = [&] {
+    return ctl.supervisor().state() == SupervisorState::kOk || ctl.supervisor().state() == SupervisorState::kDegraded;
+  };
+  for (; k < sc.ticks_per_iteration() && running(); ++k) ctl.tick(0.0);
+  ASSERT_EQ(ctl.supervisor().state(), SupervisorState::kFault) << "tick " << k;
+  EXPECT_EQ(ctl.supervisor().reason(), SupervisorReason::kEncoderImplausible) << to_string(ctl.supervisor().reason());
+  std::printf("[ measured ] stalled axis: fault after %d ticks (%.2f ms)\n", k, k * sc.h_encoder_s * 1e3);
+  EXPECT_LT(k, 160) << "more than 20 ms of a stalled axis";
+  double u = 1.0;
+  for (int i = 0; i < 2 * static_cast<int>(sc.supervisor.ramp_time_s / sc.h_encoder_s); ++i) u = ctl.tick(0.0);
+  EXPECT_EQ(u, 0.0) << "the drive ramped down";
 }
 
 TEST(SupervisedLoop, DisabledLeavesTheLoopAsItWas) {

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <string>
 
 #include "poi_motion/validation.hpp"
@@ -259,7 +260,14 @@ double PoiController::tick(double z_encoder_m, std::uint64_t sequence) {
   flush_inbox();
   const EstimatorDiagnostics& dg = kf_.diagnostics();
   const std::uint64_t fused_before = dg.frames_fused;
+  // The encoder's reading has jumped for good (the gate refused more samples
+  // in a row than the supervisor tolerates missing): while the fault holds,
+  // the filter takes the encoder afresh, so a reset can be granted.
+  if (halted && kf_.encoder_gate_run() > p_.supervisor.max_encoder_gap_ticks) kf_.reanchor_encoder();
   kf_.tick(u_, z_encoder_m);
+  // A sample the filter's plausibility gate refused is a glitch, not a
+  // position: everything downstream sees it as missing.
+  if (kf_.last_encoder_gated()) z_encoder_m = std::numeric_limits<double>::quiet_NaN();
   const double b = kf_.poi_offset_m();
   z_hat_ = kf_.poi_position_m() + d_nom_;
   if (plan_pending_) {
@@ -291,6 +299,7 @@ double PoiController::tick(double z_encoder_m, std::uint64_t sequence) {
   si.first = !have_sequence_;
   have_sequence_ = true;
   si.encoder_m = z_encoder_m;
+  si.encoder_gated = kf_.last_encoder_gated();
   si.die_nominal_m = d_nom_;
   si.offset_m = b;
   si.offset_sigma_m = kf_.poi_sigma_m();

@@ -34,6 +34,8 @@ const char* to_string(SupervisorReason r) {
     case SupervisorReason::kEstimatorDiverged: return "estimator diverged (NIS window mean or non-finite state)";
     case SupervisorReason::kCommandInvalid: return "command not finite";
     case SupervisorReason::kOffsetImplausible: return "die offset implausible (the camera is on another die)";
+    case SupervisorReason::kEncoderImplausible:
+      return "encoder implausible (it disagrees with the model: a stalled axis, a drive without power, a jumped scale)";
     case SupervisorReason::kCameraStale: return "camera stale (encoder only)";
     case SupervisorReason::kNisHigh: return "NIS window mean high";
     case SupervisorReason::kSigmaHigh: return "offset sigma high";
@@ -149,15 +151,22 @@ double Supervisor::step(const SupervisorInput& in) {
   // row (the estimator predicts through it).
   if (!std::isfinite(in.encoder_m)) {
     ++missing_run_;
+    gated_run_ = in.encoder_gated ? gated_run_ + 1 : 0;
     if (missing_run_ > static_cast<std::uint64_t>(p_.max_encoder_gap_ticks)) {
-      fault(SupervisorReason::kEncoderLost, static_cast<double>(missing_run_), p_.max_encoder_gap_ticks);
+      // The samples are there but refused: the axis does not move as the model
+      // says (value: the refused ones in a row), not a lost encoder.
+      if (gated_run_ > 0) {
+        fault(SupervisorReason::kEncoderImplausible, static_cast<double>(gated_run_), p_.max_encoder_gap_ticks);
+      } else {
+        fault(SupervisorReason::kEncoderLost, static_cast<double>(missing_run_), p_.max_encoder_gap_ticks);
+      }
     }
   } else if (in.encoder_m < p_.travel_min_m) {
     fault(SupervisorReason::kTravelLimit, in.encoder_m, p_.travel_min_m);
   } else if (in.encoder_m > p_.travel_max_m) {
     fault(SupervisorReason::kTravelLimit, in.encoder_m, p_.travel_max_m);
   }
-  if (std::isfinite(in.encoder_m)) missing_run_ = 0;
+  if (std::isfinite(in.encoder_m)) missing_run_ = gated_run_ = 0;
   if (have_tick_ && !in.first) {
     if (in.tick <= last_tick_) {
       fault(SupervisorReason::kEncoderJump, static_cast<double>(in.tick), static_cast<double>(last_tick_));
@@ -256,7 +265,7 @@ void Supervisor::latch(SupervisorReason f, double value, double limit) {
   iteration_clean_ = false;
   // Hold where the table last was inside the window (a garbage sample is
   // not a place to hold); ramp only when there is no encoder to hold on.
-  ramp_ = f == SupervisorReason::kEncoderLost || p_.safe_stop == SafeStopMode::kRamp || !have_good_encoder_;
+  ramp_ = f == SupervisorReason::kEncoderLost || f == SupervisorReason::kEncoderImplausible || p_.safe_stop == SafeStopMode::kRamp || !have_good_encoder_;
   hold_at_m_ = last_good_encoder_m_;
   prev_encoder_m_ = last_good_encoder_m_;
   still_ticks_ = 0;

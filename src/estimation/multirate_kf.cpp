@@ -81,6 +81,7 @@ void EstimatorParams::validate(const std::string& prefix) const {
   require_non_negative(p + "bias_random_walk_m_per_sqrt_s", bias_random_walk_m_per_sqrt_s);
   require(std::isfinite(gate_probability) && gate_probability > 0.5 && gate_probability < 1.0,
           p + "gate_probability", gate_probability, "must lie in (0.5, 1)");
+  require_in_range(p + "encoder_gate_m", encoder_gate_m, 0.0, 1.0);
   require_positive(p + "cusum_drift", cusum_drift);
   require_positive(p + "cusum_threshold", cusum_threshold);
   require_positive(p + "cusum_clip", cusum_clip);
@@ -119,11 +120,12 @@ std::string EstimatorParams::to_string() const {
                 "fusion=%s bias=%s h_encoder_s=%.17g h_vision_s=%.17g tau_vision_s=%.17g "
                 "sigma_encoder_m=%.17g sigma_vision_m=%.17g sigma_force_n=%.17g "
                 "initial_bias_sigma_m=%.17g die_change_sigma_m=%.17g gating=%d gate_probability=%.17g "
-                "slip_detection=%d bias_random_walk_m_per_sqrt_s=%.17g threshold_m=%.17g history_ticks=%d",
+                "slip_detection=%d bias_random_walk_m_per_sqrt_s=%.17g threshold_m=%.17g history_ticks=%d "
+                "encoder_gate_m=%.17g",
                 poi_motion::to_string(fusion), poi_motion::to_string(bias), h_encoder_s, h_vision_s,
                 tau_vision_s, sigma_encoder_m, sigma_vision_m, sigma_force_n, initial_bias_sigma_m,
                 die_change_sigma_m, gating ? 1 : 0, gate_probability, slip_detection ? 1 : 0,
-                bias_random_walk_m_per_sqrt_s, threshold_used_m(), history_ticks());
+                bias_random_walk_m_per_sqrt_s, threshold_used_m(), history_ticks(), encoder_gate_m);
   return buf;
 }
 
@@ -163,6 +165,10 @@ void MultiRateKalmanFilter::init(const EstimatorParams& params, const Vec& x0) {
   pending_reopen_m2_ = 0.0;
   pending_new_die_ = false;
   pending_reacquire_ = false;
+  pending_reanchor_ = false;
+  have_encoder_ = false;
+  last_gated_ = false;
+  gate_run_ = 0;
   encoder_offset_m_ = 0.0;
   literal_correction_m_ = 0.0;
   reset_change_detector();
@@ -198,6 +204,8 @@ void MultiRateKalmanFilter::start_new_die() { pending_new_die_ = true; }
 
 void MultiRateKalmanFilter::reacquire_offset() { pending_reacquire_ = true; }
 
+void MultiRateKalmanFilter::reanchor_encoder() { pending_reanchor_ = true; }
+
 void MultiRateKalmanFilter::predict(Vec& x, Mat& P, double u, double reopen_m2) const {
   x = F_ * x + G_ * u;
   Mat Pn = F_ * P * F_.transpose() + Q_;
@@ -216,8 +224,35 @@ MultiRateKalmanFilter::Vec MultiRateKalmanFilter::scalar_update(Vec& x, Mat& P, 
 }
 
 void MultiRateKalmanFilter::encoder_update(Entry& e) {
+  last_gated_ = false;
+  if (std::isfinite(e.z_e) && pending_reanchor_) {
+    // The table is where the encoder says, from scratch; the offset too.
+    pending_reanchor_ = false;
+    ++diag_.encoder_reanchors;
+    x_(0) = e.z_e;
+    P_.row(0).setZero();
+    P_.col(0).setZero();
+    P_(0, 0) = p_.initial_position_sigma_m * p_.initial_position_sigma_m;
+    pending_reacquire_ = true;  // taken at the next tick (frames captured before are stale)
+    gate_run_ = 0;
+  } else if (std::isfinite(e.z_e) && encoder_gate_on() && have_encoder_) {
+    const double nu = e.z_e - c_e_.dot(x_);
+    const double sigma = std::sqrt(c_e_.dot(P_ * c_e_) + R_e_);
+    if (!(std::fabs(nu) <= std::max(p_.encoder_gate_m, kEncoderGateSigmas * sigma))) {
+      // Not motion: run as missing, and never re-applied by a re-propagation.
+      ++diag_.encoder_gated;
+      ++gate_run_;
+      last_gated_ = true;
+      e.z_e = kNaN;
+      e.z_raw = kNaN;
+    }
+  }
   if (std::isfinite(e.z_e)) {
+    if (!last_gated_) gate_run_ = 0;
+    have_encoder_ = true;
     e.K_e = scalar_update(x_, P_, c_e_, e.z_e, R_e_);
+  } else if (last_gated_) {
+    e.K_e.setZero();
   } else {
     e.K_e.setZero();
     ++diag_.encoder_missing;

@@ -235,6 +235,7 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
     ep.bias = parse_bias_handling(es.text("bias", to_string(ep.bias)), "estimator.bias");
     ep.gating = es.boolean("gating", ep.gating);
     ep.gate_probability = es.number("gate_probability", ep.gate_probability, 1.0, 0.5, 1.0);
+    ep.encoder_gate_m = es.number("encoder_gate_um", ep.encoder_gate_m, 1e-6, 0.0, 1e6);
     ep.initial_position_sigma_m = es.number("initial_position_sigma_um", ep.initial_position_sigma_m, 1e-6, 1e-6, 1e6);
     ep.initial_velocity_sigma_m_per_s =
         es.number("initial_velocity_sigma_mm_per_s", ep.initial_velocity_sigma_m_per_s, 1e-3, 1e-6, 1e6);

@@ -675,6 +675,8 @@ void ControllerRos::publish_diagnostics(const TickSnapshot& s) {
   st.values.push_back(diag_kv("encoder repeats answered", encoder_repeats_.load()));
   st.values.push_back(diag_kv("callback errors", callback_errors_.load()));
   st.values.push_back(diag_kv("encoder samples rejected", encoder_rejected_.load()));
+  st.values.push_back(diag_kv("encoder samples gated (implausible jump)", d.encoder_gated));
+  st.values.push_back(diag_kv("encoder re-anchors", d.encoder_reanchors));
   const SupervisorView& sup = s.sup;
   st.values.push_back(diag_kv("supervisor state", poi_motion::to_string(sup.state)));
   st.values.push_back(diag_kv("supervisor reason", poi_motion::to_string(sup.reason)));

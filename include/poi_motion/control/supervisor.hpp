@@ -56,6 +56,9 @@ enum class SupervisorReason : std::uint8_t {
   kEstimatorDiverged,      //!< non-finite estimate, or the NIS window mean > nis_fault
   kCommandInvalid,         //!< the computed command is non-finite
   kOffsetImplausible,      //!< |estimated die offset| > offset_max_m: the camera is on another die
+  kEncoderImplausible,     //!< the estimator's gate refused the encoder for more than max_encoder_gap_ticks
+                           //!< ticks: it disagrees with the model (a stalled or blocked axis, a drive
+                           //!< without power, a scale that jumped)
   // Degradations (clear by themselves).
   kCameraStale,            //!< no frame fused for camera_timeout_s
   kNisHigh,                //!< NIS window mean > nis_degraded
@@ -114,6 +117,7 @@ struct SupervisorInput {
   std::uint64_t tick = 0;             //!< encoder sequence number of this tick
   bool first = false;                 //!< the first tick (no gap check)
   double encoder_m = 0.0;             //!< encoder reading (table); NaN: the sample is missing
+  bool encoder_gated = false;         //!< NaN because the estimator's plausibility gate refused the sample
   double die_nominal_m = 0.0;         //!< d_nom of the die being placed
   double offset_m = 0.0;              //!< estimated die offset b_hat
   double offset_sigma_m = 0.0;        //!< its standard deviation
@@ -194,6 +198,7 @@ class Supervisor {
   bool have_good_encoder_ = false;
   std::uint64_t still_ticks_ = 0;  //!< consecutive hold ticks below stop_velocity
   std::uint64_t missing_run_ = 0;  //!< consecutive ticks without a finite encoder sample
+  std::uint64_t gated_run_ = 0;    //!< of those, refused by the estimator's gate (the latest ones)
   double last_u_ = 0.0;
   std::uint64_t last_tick_ = 0;
   bool have_tick_ = false;

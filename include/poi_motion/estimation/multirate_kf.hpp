@@ -89,6 +89,13 @@ struct EstimatorParams {
   double bias_random_walk_m_per_sqrt_s = 0.0;    //!< random walk on b [m/sqrt(s)], >= 0
   bool gating = true;                            //!< chi-square innovation gate on
   double gate_probability = 0.9999;              //!< gate quantile, in (0.5, 1)
+  //! Encoder plausibility gate [m], 0 = off: a sample whose innovation exceeds
+  //! max(encoder_gate_m, kEncoderGateSigmas sqrt(S)) is an outlier (a
+  //! glitch of the read head or of the link, not motion the table can make in
+  //! one period); it is run as missing and counted (encoder_gated).  With
+  //! bias augmented or none only: the threshold modes move the encoder's
+  //! frame by design.
+  double encoder_gate_m = 20e-6;
   bool slip_detection = true;                    //!< CUSUM change detection on b
   double cusum_drift = 0.5;                      //!< CUSUM allowance kappa [innovation sigmas]
   double cusum_threshold = 9.0;                  //!< CUSUM alarm level h [innovation sigmas]
@@ -154,6 +161,8 @@ struct EstimatorDiagnostics {
   std::uint64_t frames_duplicate = 0;
   std::uint64_t frames_queue_full = 0;
   std::uint64_t encoder_missing = 0;     //!< ticks without a finite encoder sample
+  std::uint64_t encoder_gated = 0;       //!< finite samples refused by the plausibility gate
+  std::uint64_t encoder_reanchors = 0;   //!< reanchor_encoder() calls taken
   std::uint64_t threshold_corrections = 0;
   std::uint64_t slip_alarms = 0;
   std::uint64_t die_changes = 0;
@@ -190,6 +199,19 @@ class MultiRateKalmanFilter {
   //! acquired afresh (mean 0, initial_bias_sigma_m), and earlier frames are
   //! stale.  After the camera followed another die (an operator's reset).
   void reacquire_offset();
+
+  //! Real-time safe.  Take the next finite encoder sample as the table's
+  //! position (the plausibility gate passes it), and acquire the offset
+  //! afresh (reacquire_offset): after the encoder's reading jumped for good
+  //! (a re-referenced or slipped scale), while a supervisor fault holds the
+  //! table.  Without it the gate would refuse every later sample.
+  void reanchor_encoder();
+  //! Consecutive encoder samples the gate refused up to the last tick.
+  int encoder_gate_run() const { return gate_run_; }
+  //! The last tick's encoder sample was refused by the gate.
+  bool last_encoder_gated() const { return last_gated_; }
+  //! Multiple of the innovation's sigma below which the encoder gate never fires.
+  static constexpr double kEncoderGateSigmas = 10.0;
 
   //! Real-time safe.  One base-rate step: predict with the input applied over
   //! the previous period (ignored on the first tick), encoder update
@@ -244,6 +266,11 @@ class MultiRateKalmanFilter {
   //! Algorithm 4 on a frame that arrived this tick; true if it fired.
   bool apply_threshold(const VisionSample& s);
   bool bias_modelled() const { return p_.bias == BiasHandling::kAugmented; }
+  //! The threshold modes (Algorithm 4) move the encoder's frame and the
+  //! velocity with it by design: the gate would take that for a glitch.
+  bool encoder_gate_on() const {
+    return p_.encoder_gate_m > 0.0 && (p_.bias == BiasHandling::kAugmented || p_.bias == BiasHandling::kNone);
+  }
 
   EstimatorParams p_;
   Mat F_ = Mat::Identity();
@@ -266,6 +293,10 @@ class MultiRateKalmanFilter {
   double pending_reopen_m2_ = 0.0;
   bool pending_new_die_ = false;
   bool pending_reacquire_ = false;
+  bool pending_reanchor_ = false;
+  bool have_encoder_ = false;  //!< an encoder sample was taken since init (the gate has a prediction)
+  bool last_gated_ = false;
+  int gate_run_ = 0;
   double encoder_offset_m_ = 0.0;     //!< threshold (persistent) offset o
   double literal_correction_m_ = 0.0; //!< threshold_literal: b_k for this tick only
   double cusum_pos_ = 0.0, cusum_neg_ = 0.0;
