@@ -170,6 +170,9 @@ class Machine:
             end = t.tick + int(round(t.iteration_s / H))
             die = dies[t.die - 1]
             errors.append(self.truth[end][die] - t.target_m if end < len(self.truth) else None)
+        # The goal's status can arrive before its result (two topics): wait
+        # for the result itself (the action client's DONE).
+        self.action.wait_for_result(rospy.Duration(10.0))
         return self.action.get_result(), self.action.get_state(), errors, self.k - start
 
 
