@@ -252,6 +252,13 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
               DEPENDENCIES poi_learn poi_replay wirebonder_sim_node trial_controller_node rbf_ilc_node bag_recorder_node
               poi_motion_ros)
   add_rostest(test/hardware.test DEPENDENCIES vision_node controller_node poi_motion_ros)
+  # The ROS controller's wall-clock loop: no allocation, no lock (the executable exports its
+  # pthread interposers, so the shared libraries' calls are counted too).
+  add_rostest_gtest(test_ros_loop_allocations test/ros_loop_allocations.test test/test_ros_loop_allocations.cpp)
+  target_link_libraries(test_ros_loop_allocations poi_motion_ros GTest::gtest ${CMAKE_DL_LIBS})
+  target_compile_options(test_ros_loop_allocations PRIVATE ${POI_MOTION_WARNINGS})
+  target_compile_definitions(test_ros_loop_allocations PRIVATE POI_MOTION_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
+  set_target_properties(test_ros_loop_allocations PROPERTIES ENABLE_EXPORTS ON)
   add_rostest(test/attack.test DEPENDENCIES table_sim_node controller_node evaluator_node poi_motion_ros)
   # The attack catalogue (issue 12; scripts/attack_catalogue.py prints it): field attacks, kills, disk full.
   add_rostest(test/attack_fields.test DEPENDENCIES table_sim_node controller_node evaluator_node poi_motion_ros)

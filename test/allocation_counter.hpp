@@ -7,6 +7,8 @@
 #include <atomic>
 #include <cstdlib>
 #include <new>
+#include <sys/syscall.h>
+#include <unistd.h>
 #include <thread>
 
 // These replacements pair malloc with free; GCC, inlining both into a test
@@ -19,8 +21,19 @@ inline std::atomic<long> g_allocations{0};
 //! others that may allocate, such as a vision thread).
 inline std::atomic<std::thread::id> g_counted_thread{std::thread::id{}};
 
+//! The same by the kernel's thread id (a thread that another library
+//! started, found by its name in /proc/self/task); 0: not used.
+inline std::atomic<long> g_counted_tid{0};
+
+inline long this_tid() {
+  thread_local const long tid = static_cast<long>(syscall(SYS_gettid));
+  return tid;
+}
+
 inline bool counted_here() {
   if (!g_counting.load(std::memory_order_relaxed)) return false;
+  const long tid = g_counted_tid.load(std::memory_order_relaxed);
+  if (tid != 0) return this_tid() == tid;
   const std::thread::id only = g_counted_thread.load(std::memory_order_relaxed);
   return only == std::thread::id{} || only == std::this_thread::get_id();
 }

@@ -738,6 +738,7 @@ void ControllerRos::start_realtime(const ros::NodeHandle& pnh) {
   ro.cpu = optional_param(pnh, "rt_cpu", -1, "an integer", -1, 1023);
   ro.lock_memory = optional_param(pnh, "rt_lock_memory", true, "a bool");
   ro.periods = 0;  // until the node ends
+  ro.thread_name = "poi_ctl_loop";
   rt_ = std::make_unique<poi_motion::RealtimeLoop>(ro);
   encoder_q_ = std::make_unique<poi_motion::SpscQueue<EncoderIn>>(256);
   measurement_q_ = std::make_unique<poi_motion::SpscQueue<MeasurementIn>>(256);

@@ -503,6 +503,7 @@ void TableSimRos::start_run() {
   ro.period_s = sc_.h_encoder_s;
   ro.priority = opt_.rt_priority;
   ro.cpu = opt_.rt_cpu;
+  ro.thread_name = "poi_sim_loop";
   ro.lock_memory = opt_.rt_lock_memory;
   ro.periods = 0;  // until the run ends (tick 0 waits for its answer; then each ends its tick and starts the next)
   rt_ = std::make_unique<poi_motion::RealtimeLoop>(ro);

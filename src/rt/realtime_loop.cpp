@@ -45,6 +45,9 @@ void RealtimeOptions::validate(const std::string& prefix) const {
   require_in_range(p + "period_s", period_s, 10e-6, 1.0);
   require(priority >= 0 && priority <= 99, p + "priority", priority, "must be an integer in [0, 99] (0: no SCHED_FIFO)");
   require(cpu >= -1 && cpu < 4096, p + "cpu", cpu, "must be a CPU number, or -1 for no pinning");
+  if (thread_name.empty() || thread_name.size() > 15) {
+    throw ConfigError(p + "thread_name = '" + thread_name + "': must have 1 to 15 characters (a Linux thread name)");
+  }
 }
 
 void LatencyHistogram::add(double lateness_s) noexcept {
@@ -115,6 +118,7 @@ RealtimeGrant RealtimeLoop::run(Step step, void* context) {
 }
 
 void RealtimeLoop::body(Step step, void* context, RealtimeGrant* grant) {
+  pthread_setname_np(pthread_self(), opt_.thread_name.c_str());  // validated: at most 15 characters
   // Scheduling first, on this thread, before the first deadline.
   if (opt_.priority > 0) {
     sched_param sp{};

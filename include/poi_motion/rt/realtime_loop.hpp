@@ -30,6 +30,8 @@ struct RealtimeOptions {
   int cpu = -1;                  //!< pin the loop thread to this CPU; -1: no pinning
   bool lock_memory = true;       //!< mlockall(MCL_CURRENT | MCL_FUTURE) before the loop
   std::uint64_t periods = 0;     //!< ticks to run; 0: until stop()
+  //! The loop thread's name (top -H, ps -L, /proc/<pid>/task/<tid>/comm), at most 15 characters.
+  std::string thread_name = "poi_rt_loop";
   //! Throws ConfigError naming the field (prefixed by `prefix`), the value and the range.
   void validate(const std::string& prefix = "realtime") const;
 };
