@@ -78,6 +78,7 @@ set_target_properties(poi_motion_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 add_library(poi_motion_sim
   src/sim/ode_table.cpp
   src/sim/camera.cpp
+  src/sim/camera_errors.cpp
   src/sim/lockstep.cpp
   src/experiment/metrics.cpp
   src/experiment/scenario.cpp
@@ -192,6 +193,7 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
   poi_add_gtest(test_tick_allocations test/test_tick_allocations.cpp)
   poi_add_gtest(test_ode_table test/test_ode_table.cpp)
   poi_add_gtest(test_camera test/test_camera.cpp)
+  poi_add_gtest(test_camera_errors test/test_camera_errors.cpp)
   poi_add_gtest(test_die_localizer test/test_die_localizer.cpp)
   poi_add_gtest(test_mat_file test/test_mat_file.cpp)
   poi_add_gtest(test_lockstep test/test_lockstep.cpp)

@@ -13,6 +13,8 @@
   <arg name="wall_clock_encoder_gap_ticks" default="80"/>  <!-- sim_time false: the controller's encoder window (10 ms) -->
   <arg name="controller_rt_cpu" default="-1"/>  <!-- sim_time false: pin the controller's real-time loop to this CPU (-1: none) -->
   <arg name="sim_rt_cpu" default="-1"/>         <!-- sim_time false: pin the simulator's real-time loop to this CPU (-1: none) -->
+  <arg name="controller_rt_priority" default="80"/>  <!-- sim_time false: SCHED_FIFO priority of the controller's loop (0: none) -->
+  <arg name="sim_rt_priority" default="70"/>    <!-- sim_time false: the simulator's, below the controller's: when both are due on one CPU the controller runs first -->
   <arg name="fusion" default=""/>               <!-- larsen | repropagate; empty: the scenario's -->
   <arg name="bias" default=""/>                 <!-- augmented | threshold | threshold_literal | none -->
   <arg name="nodelets" default="true"/>
@@ -57,6 +59,7 @@
         <param name="h_vision_ms" value="$(arg h_vision_ms)"/>
         <param name="lockstep" value="$(arg sim_time)"/>
         <param name="rt_cpu" value="$(arg sim_rt_cpu)"/>
+        <param name="rt_priority" value="$(arg sim_rt_priority)"/>
         <param name="shutdown_when_done" value="$(arg shutdown_when_done)"/>
         <param name="wait_for_evaluator" value="true"/>
         <param name="wait_for_recorder" value="$(arg record)"/>
@@ -92,6 +95,7 @@
         <!-- wall clock: the ROS transport stalls for a few ms now and then on a machine without a real-time kernel -->
         <param if="$(eval not sim_time)" name="max_encoder_gap_ticks" value="$(arg wall_clock_encoder_gap_ticks)"/>
         <param name="rt_cpu" value="$(arg controller_rt_cpu)"/>
+        <param name="rt_priority" value="$(arg controller_rt_priority)"/>
         <param name="job" value="goal"/>
       </node>
     </group>
@@ -104,6 +108,7 @@
         <param name="h_vision_ms" value="$(arg h_vision_ms)"/>
         <param name="lockstep" value="$(arg sim_time)"/>
         <param name="rt_cpu" value="$(arg sim_rt_cpu)"/>
+        <param name="rt_priority" value="$(arg sim_rt_priority)"/>
         <param name="shutdown_when_done" value="$(arg shutdown_when_done)"/>
         <param name="wait_for_evaluator" value="true"/>
         <param name="wait_for_recorder" value="$(arg record)"/>
@@ -136,6 +141,7 @@
         <!-- wall clock: the ROS transport stalls for a few ms now and then on a machine without a real-time kernel -->
         <param if="$(eval not sim_time)" name="max_encoder_gap_ticks" value="$(arg wall_clock_encoder_gap_ticks)"/>
         <param name="rt_cpu" value="$(arg controller_rt_cpu)"/>
+        <param name="rt_priority" value="$(arg controller_rt_priority)"/>
         <param name="job" value="goal"/>
       </node>
     </group>

@@ -102,11 +102,19 @@ def process_rss_kb(pattern):
 
 
 def ros_scenario(folder, dies):
+    """Scenario 1's die offsets repeated for `dies` dies.  This machine has one
+    axis, so the wafer is one row of them, dies x 220 um long (2.6 m for a
+    10-minute soak): the supervisor's travel window and the table's limit
+    switches are set to hold it (their defaults, +-200 mm, end a job of more
+    than 900 dies in a travel-limit fault)."""
     path = os.path.join(folder, "bench_ros_rt_%d.yaml" % dies)
     offsets = [20, 15, 10, 5, 0, 5, 10, 15]
+    travel_mm = dies * 0.220 + 50.0
     with open(path, "w") as f:
         f.write("name: \"ROS wall-clock benchmark, %d dies\"\nseed: 1\nsimulation: {machine: synthetic}\n" % dies)
         f.write("dies: {offsets_um: [%s]}\n" % ", ".join(str(offsets[i % len(offsets)]) for i in range(dies)))
+        f.write("supervisor: {travel_min_mm: -50, travel_max_mm: %.0f}\ntable: {limit_switch_mm: %.0f}\n" % (
+            travel_mm, travel_mm + 10.0))
     return path
 
 
@@ -133,14 +141,15 @@ def run_ros_here(periods, priority, nodelets, folder):
     import rospy
     from diagnostic_msgs.msg import DiagnosticArray
     dies = max(1, periods // 400)
-    if dies > 10000:
-        sys.exit("bench_realtime: --periods %d: a scenario holds at most 10000 dies (4 000 000 ticks)" % periods)
+    if dies > 100000:
+        sys.exit("bench_realtime: --periods %d: a scenario holds at most 100000 dies (40 000 000 ticks)" % periods)
     sc = ros_scenario(folder, dies)
     env = dict(os.environ)
     proc = subprocess.Popen(["roslaunch", "poi_motion", "experiment.launch", "scenario:=" + sc, "machine:=synthetic",
                              "sim_time:=false", "shutdown_when_done:=false", "summary_listeners:=1",
                              "nodelets:=" + ("true" if nodelets else "false"),
-                             "controller_rt_cpu:=%d" % CPUS[0], "sim_rt_cpu:=%d" % CPUS[1]],
+                             "controller_rt_cpu:=%d" % CPUS[0], "sim_rt_cpu:=%d" % CPUS[1],
+                             "controller_rt_priority:=%d" % priority, "sim_rt_priority:=%d" % max(0, priority - 10)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, start_new_session=True)
     ctl, sim, hz = {}, {}, []
     hz_proc = None

@@ -2,6 +2,8 @@
 // the rest, and the deadline-driven loop.  No wall-clock thresholds: these
 // machines are shared; the loop's timing is measured by
 // scripts/bench_realtime.py against cyclictest.
+#include <pthread.h>
+
 #include <gtest/gtest.h>
 
 #include <atomic>
@@ -183,4 +185,33 @@ TEST(RealtimeLoop, TheStepEndsItAndOptionsAreChecked) {
   } catch (const ConfigError& e) {
     EXPECT_NE(std::string(e.what()).find("realtime.priority = 100"), std::string::npos) << e.what();
   }
+  o.priority = 0;
+  o.thread_name = "a_name_too_long_";  // 16 characters: Linux takes 15
+  try {
+    RealtimeLoop bad(o);
+    FAIL();
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("realtime.thread_name = 'a_name_too_long_'"), std::string::npos) << e.what();
+  }
+}
+
+// GIVEN a thread name WHEN the loop runs THEN its thread has that name (top -H, /proc/<pid>/task/<tid>/comm).
+TEST(RealtimeLoop, TheLoopThreadHasItsName) {
+  RealtimeOptions o;
+  o.period_s = 1e-3;
+  o.periods = 3;
+  o.priority = 0;
+  o.lock_memory = false;
+  o.thread_name = "poi_test_loop";
+  RealtimeLoop loop(o);
+  struct Name {
+    char got[16] = {};
+  } n;
+  loop.run(
+      [](void* self, std::uint64_t, double) {
+        pthread_getname_np(pthread_self(), static_cast<Name*>(self)->got, sizeof(Name::got));
+        return true;
+      },
+      &n);
+  EXPECT_STREQ(n.got, "poi_test_loop");
 }

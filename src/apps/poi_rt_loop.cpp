@@ -64,7 +64,8 @@ struct Run {
   PoiController ctl;
   SimulatedHardware hw;
   SensorReadings readings;
-  Run(const Scenario& s, std::uint64_t seed) : ctl(s.controller_params()), hw(s, seed, start(ctl, s)) {}
+  Run(const Scenario& s, std::uint64_t seed, const SimulatedHardwareOptions& o)
+      : ctl(s.controller_params()), hw(s, seed, start(ctl, s), o) {}
 };
 
 //! The loop's side.
@@ -114,7 +115,9 @@ bool step(void* ctx, std::uint64_t k, double) { return static_cast<Loop*>(ctx)->
 void usage() {
   std::fprintf(stderr,
                "usage: poi_rt_loop [scenario.yaml] [--periods N | --seconds S] [--priority P] [--cpu C] [--no-mlock] [--seed S] "
-               "[--json]\n");
+               "[--vision-priority P] [--json]\n"
+               "  --vision-priority P: SCHED_FIFO priority of the full machine's vision thread (default: the loop's "
+               "minus 10; 0: normal scheduling)\n");
 }
 
 }  // namespace
@@ -123,6 +126,7 @@ int main(int argc, char** argv) {
   std::string path = "config/scenario1_hv1.yaml";
   RealtimeOptions ro;
   long long periods = -1, seed = 1;
+  int vision_priority = -1;  // -1: ten below the loop's (0 when the loop has none)
   double seconds = -1.0;
   bool json = false;
   for (int i = 1; i < argc; ++i) {
@@ -143,6 +147,10 @@ int main(int argc, char** argv) {
         require_in_range("--seconds", seconds, 1e-3, 86400.0);
       } else if (a == "--priority") {
         ro.priority = std::stoi(need());
+      } else if (a == "--vision-priority") {
+        vision_priority = std::stoi(need());
+        require(vision_priority >= 0 && vision_priority <= 99, "--vision-priority", vision_priority,
+                "must be an integer in [0, 99] (0: normal scheduling)");
       } else if (a == "--cpu") {
         ro.cpu = std::stoi(need());
       } else if (a == "--no-mlock") {
@@ -178,7 +186,9 @@ int main(int argc, char** argv) {
     // The scenario repeats, a fresh machine and controller per run (seed,
     // seed + 1, ...): each is built off the loop while the one before runs.
     const std::uint64_t repeats = ro.periods / runs_ticks;
-    Loop looped(static_cast<std::int64_t>(runs_ticks), new Run(sc, static_cast<std::uint64_t>(seed)));
+    SimulatedHardwareOptions hw_opt;
+    hw_opt.vision_priority = vision_priority >= 0 ? vision_priority : std::max(0, ro.priority - 10);
+    Loop looped(static_cast<std::int64_t>(runs_ticks), new Run(sc, static_cast<std::uint64_t>(seed), hw_opt));
     // The non-real-time side: drains the telemetry, scores each die as it
     // ends, samples the memory.
     const int n = sc.ticks_per_iteration();
@@ -189,8 +199,11 @@ int main(int argc, char** argv) {
     // Each run's camera counters, summed as the run is freed.
     std::uint64_t captured = 0, delivered = 0, late = 0, lost = 0, not_located = 0, in_flight = 0;
     double vision_max_s = 0.0;
+    std::uint64_t runs_retired = 0, vision_fifo_runs = 0;
     auto retire = [&](Run* r) {
       if (r == nullptr) return;
+      ++runs_retired;
+      if (r->hw.vision_fifo()) ++vision_fifo_runs;
       in_flight += r->hw.finish();  // the loop is done with it: what was still on its way
       const std::array<std::uint64_t, 5> st = r->hw.vision_status();
       not_located += st[1] + st[2] + st[3] + st[4];
@@ -213,7 +226,7 @@ int main(int argc, char** argv) {
         Run* done = nullptr;
         while (looped.retired.pop(done)) retire(done);
         if (built < repeats && looped.next.load(std::memory_order_acquire) == nullptr) {
-          looped.next.store(new Run(sc, static_cast<std::uint64_t>(seed) + built), std::memory_order_release);
+          looped.next.store(new Run(sc, static_cast<std::uint64_t>(seed) + built, hw_opt), std::memory_order_release);
           ++built;
         }
         if (!looped.telemetry.pop(t)) {
@@ -251,16 +264,25 @@ int main(int argc, char** argv) {
     const long rss_end_kb = rss_kb();
     std::vector<double> sse;
     int never = 0;
-    for (const DieMetrics& m : dies) {
+    // Never settled, by the die's place in its run (a run is the scenario's dies once).
+    std::vector<int> never_by_die(sc.offsets_m.size(), 0);
+    for (std::size_t i = 0; i < dies.size(); ++i) {
+      const DieMetrics& m = dies[i];
       sse.push_back(m.sse_m);
-      if (std::isnan(m.st_s)) ++never;
+      if (std::isnan(m.st_s)) {
+        ++never;
+        ++never_by_die[i % never_by_die.size()];
+      }
     }
+    std::string never_list;
+    for (std::size_t i = 0; i < never_by_die.size(); ++i) never_list += (i ? ", " : "") + std::to_string(never_by_die[i]);
     const LatencyHistogram& h = rt.lateness();
     const double us = 1e6;
     if (json) {
       std::printf("{\"ticks\": %llu, \"period_us\": %.3f, \"fifo\": %s, \"priority\": %d, \"affinity\": %s, "
                   "\"mlock\": %s, \"p50_us\": %.1f, \"p99_us\": %.1f, \"p999_us\": %.1f, \"max_us\": %.1f, "
                   "\"misses\": %llu, \"max_step_us\": %.1f, \"dies\": %zu, \"dies_never_settled\": %d, "
+                  "\"never_settled_by_die\": [%s], "
                   "\"sse_max_um\": %.4f, \"telemetry_dropped\": %llu, \"rss_start_kb\": %ld, \"rss_max_kb\": %ld, "
                   "\"rss_end_kb\": %ld, \"runs_not_ready\": %llu, \"frames_captured\": %llu, \"frames_delivered\": %llu, "
                   "\"frames_late\": %llu, \"frames_lost\": %llu, \"frames_not_located\": %llu, \"frames_in_flight_at_end\": %llu, "
@@ -269,7 +291,7 @@ int main(int argc, char** argv) {
                   g.affinity ? "true" : "false", g.memory_locked ? "true" : "false", h.percentile_s(50) * us,
                   h.percentile_s(99) * us, h.percentile_s(99.9) * us, h.max_s() * us,
                   static_cast<unsigned long long>(rt.misses()), rt.max_step_s() * us, dies.size(), never,
-                  sse.empty() ? 0.0 : *std::max_element(sse.begin(), sse.end()) * us,
+                  never_list.c_str(), sse.empty() ? 0.0 : *std::max_element(sse.begin(), sse.end()) * us,
                   static_cast<unsigned long long>(looped.telemetry.dropped()), rss_start_kb, rss_max_kb, rss_end_kb,
                   static_cast<unsigned long long>(looped.runs_not_ready.load()),
                   static_cast<unsigned long long>(captured), static_cast<unsigned long long>(delivered),
@@ -283,13 +305,20 @@ int main(int argc, char** argv) {
       std::printf("granted: SCHED_FIFO %s (priority %d), CPU pinning %s, mlockall %s%s%s\n", g.fifo ? "yes" : "no",
                   ro.priority, ro.cpu < 0 ? "not asked" : (g.affinity ? "yes" : "no"),
                   g.memory_locked ? "yes" : "no", g.notes.empty() ? "" : "; ", g.notes.c_str());
+      if (sc.machine == Machine::kFull) {
+        std::printf("vision thread: %s\n", hw_opt.vision_priority == 0
+                                               ? "normal scheduling"
+                                               : (vision_fifo_runs == runs_retired
+                                                      ? ("SCHED_FIFO " + std::to_string(hw_opt.vision_priority)).c_str()
+                                                      : "SCHED_FIFO refused (normal scheduling)"));
+      }
       std::printf("lateness: p50 %.1f us, p99 %.1f us, p99.9 %.1f us, max %.1f us; misses (> one period late) "
                   "%llu of %llu; longest tick %.1f us\n",
                   h.percentile_s(50) * us, h.percentile_s(99) * us, h.percentile_s(99.9) * us, h.max_s() * us,
                   static_cast<unsigned long long>(rt.misses()), static_cast<unsigned long long>(rt.ticks()),
                   rt.max_step_s() * us);
-      std::printf("dies: %zu, never settled %d, SSE max %.3f um\n", dies.size(), never,
-                  sse.empty() ? 0.0 : *std::max_element(sse.begin(), sse.end()) * us);
+      std::printf("dies: %zu, never settled %d (by die of the run: %s), SSE max %.3f um\n", dies.size(), never,
+                  never_list.c_str(), sse.empty() ? 0.0 : *std::max_element(sse.begin(), sse.end()) * us);
       std::printf("telemetry: %llu samples through the lock-free queue, %llu dropped (queue full, counted), %llu gaps; "
                   "memory (VmRSS) %ld kB at the start, %ld kB at most, %ld kB at the end\n",
                   static_cast<unsigned long long>(received), static_cast<unsigned long long>(looped.telemetry.dropped()),

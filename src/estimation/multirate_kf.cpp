@@ -238,7 +238,10 @@ void MultiRateKalmanFilter::encoder_update(Entry& e) {
   } else if (std::isfinite(e.z_e) && encoder_gate_on() && have_encoder_) {
     const double nu = e.z_e - c_e_.dot(x_);
     const double sigma = std::sqrt(c_e_.dot(P_ * c_e_) + R_e_);
-    if (!(std::fabs(nu) <= std::max(p_.encoder_gate_m, kEncoderGateSigmas * sigma))) {
+    // A sample a period or two off its period (a loose transport: the ROS
+    // wall-clock loop after a stall) is motion, not a glitch.
+    const double slip_m = kEncoderGateSlipPeriods * std::fabs(x_(1)) * p_.h_encoder_s;
+    if (!(std::fabs(nu) <= std::max({p_.encoder_gate_m, kEncoderGateSigmas * sigma, slip_m}))) {
       // Not motion: run as missing, and never re-applied by a re-propagation.
       ++diag_.encoder_gated;
       ++gate_run_;

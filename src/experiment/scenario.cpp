@@ -85,6 +85,7 @@ void Scenario::validate() const {
   plant.validate("plant");
   table.validate("table");
   camera.validate("camera");
+  camera_errors.validate("camera_errors");
   localizer.validate("localizer");
   require_positive("localizer.sigma_um", localizer_sigma_m);
   estimator.validate("estimator");
@@ -133,7 +134,8 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
     sim.finish();
 
     Section dies(top.get("dies"), "dies");
-    sc.offsets_m = dies.numbers("offsets_um", sc.offsets_m, 1e-6, -1000.0, 1000.0, 1, 10000);
+    // As many as a PlaceDies goal may list (a soak of the wall-clock loop is 12 000 dies, 10 minutes).
+    sc.offsets_m = dies.numbers("offsets_um", sc.offsets_m, 1e-6, -1000.0, 1000.0, 1, 100000);
     sc.pitch_m = dies.number("pitch_um", 220e-6, 1e-6, 1.0, 1e5);
     sc.target_m = dies.number("target_um", 220e-6, 1e-6, -1e6, 1e6);
     sc.iteration_s = dies.number("iteration_ms", 0.05, 1e-3, 1.0, 1e5);
@@ -167,7 +169,7 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
       for (std::size_t i = 0; i < slips.size(); ++i) {
         Section s(slips[i], "disturbances.slips[" + std::to_string(i) + "]");
         SlipEvent ev;
-        ev.die = static_cast<int>(s.integer("die", 1.0, 1.0, 10000.0));
+        ev.die = static_cast<int>(s.integer("die", 1.0, 1.0, 100000.0));
         ev.time_s = s.number("time_ms", 0.0, 1e-3, 0.0, 1e9);
         ev.amount_m = s.number("amount_um", 0.0, 1e-6, -1e4, 1e4);
         s.finish();
@@ -212,6 +214,30 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
     cp.read_noise_grey = cam.number("read_noise_grey", cp.read_noise_grey, 1.0, 0.0, 255.0);
     cp.electrons_per_grey = cam.number("electrons_per_grey", cp.electrons_per_grey, 1.0, 0.0, 1e6);
     cam.finish();
+
+    // The camera's error from its physical causes: a profile, then any key.
+    Section ce(top.get("camera_errors"), "camera_errors");
+    const std::string profile = ce.text("profile", "ideal");
+    if (profile != "ideal" && profile != "faithful") {
+      throw ConfigError("camera_errors.profile = '" + profile + "': must be 'ideal' (every source off) or 'faithful'");
+    }
+    CameraErrorParams& er = sc.camera_errors;
+    er = profile == "faithful" ? CameraErrorParams::faithful(cp.exposure_s) : CameraErrorParams{};
+    er.vibration_hz = ce.number("vibration_hz", er.vibration_hz, 1.0, 1e-3, 1e4);
+    er.vibration_damping = ce.number("vibration_damping", er.vibration_damping, 1.0, 1e-4, 0.99);
+    er.vibration_m_per_n = ce.number("vibration_nm_per_n", er.vibration_m_per_n, 1e-9, 0.0, 1e6);
+    er.vibration_floor_m = ce.number("vibration_floor_um", er.vibration_floor_m, 1e-6, 0.0, 1e3);
+    er.edge_die_sigma_m = ce.number("edge_die_um", er.edge_die_sigma_m, 1e-6, 0.0, 1e3);
+    er.edge_frame_sigma_m = ce.number("edge_frame_um", er.edge_frame_sigma_m, 1e-6, 0.0, 1e3);
+    er.drift_offset_sigma_m = ce.number("drift_offset_um", er.drift_offset_sigma_m, 1e-6, 0.0, 1e3);
+    er.drift_random_walk_m_per_sqrt_s =
+        ce.number("drift_random_walk_um_per_sqrt_s", er.drift_random_walk_m_per_sqrt_s, 1e-6, 0.0, 1e3);
+    er.calibration_scale = ce.number("calibration_scale_ppm", er.calibration_scale, 1e-6, -1e4, 1e4);
+    er.calibration_sigma_m = ce.number("calibration_um", er.calibration_sigma_m, 1e-6, 0.0, 1e3);
+    er.calibration_period_m = ce.number("calibration_period_um", er.calibration_period_m, 1e-6, 1.0, 1e6);
+    er.stamp_offset_s = ce.number("stamp_offset_us", er.stamp_offset_s, 1e-6, -1e4, 1e4);
+    er.trigger_jitter_s = ce.number("trigger_jitter_us", er.trigger_jitter_s, 1e-6, 0.0, 1e4);
+    ce.finish();
 
     Section loc(top.get("localizer"), "localizer");
     LocalizerParams& lp = sc.localizer;

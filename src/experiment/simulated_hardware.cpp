@@ -1,5 +1,8 @@
 #include "poi_motion/experiment/simulated_hardware.hpp"
 
+#include <pthread.h>
+#include <sched.h>
+
 #include <algorithm>
 #include <cerrno>
 #include <chrono>
@@ -45,6 +48,12 @@ void SimulatedHardware::count_status(int status) noexcept {
 // frame's noise comes with the job, so it renders the frame the machine
 // would have rendered at the capture.
 void SimulatedHardware::vision_main() {
+  pthread_setname_np(pthread_self(), "poi_vision");
+  if (opt_.vision_priority > 0) {
+    sched_param sp{};
+    sp.sched_priority = opt_.vision_priority;
+    vision_fifo_.store(pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp) == 0, std::memory_order_release);
+  }
   CameraRenderer camera(sc_.camera);
   DieLocalizer localizer(sc_.localizer);
   std::vector<SceneDie> scene;

@@ -18,6 +18,7 @@ SimulatedMachine::SimulatedMachine(const Scenario& sc, std::uint64_t seed)
       hv_(ceil_ticks(sc.h_vision_s, sc.h_encoder_s)),
       tau_ticks_(ceil_ticks(sc.tau_vision_s, sc.h_encoder_s)),
       model_(discretize(sc.plant, sc.h_encoder_s)),
+      camera_errors_(sc.camera_errors, sc.h_encoder_s, sc.offsets_m.size(), seed),
       rng_enc_(derive_seed(seed, 1)),
       rng_vis_(derive_seed(seed, 2)),
       rng_force_(derive_seed(seed, 3)),
@@ -106,10 +107,13 @@ Capture SimulatedMachine::capture_scene(double roi_request_m) {
                u_jit = rng_event_.uniform();
   const int jitter = sc_.tau_vision_jitter_s > 0.0 ? ceil_ticks(u_jit * sc_.tau_vision_jitter_s, h) : 0;
   c.release_tick = k_ + tau_ticks_ + jitter;
+  // The camera's error sources (their own stream, drawn for every frame).
+  camera_errors_.begin_frame(poi_velocity_m_per_s());
   if (u_drop < sc_.frame_drop_probability) return c;
   c.captured = true;
   if (!camera_) {
-    c.synthetic_m = die_position_m(seen, t) + noise;
+    const double x_seen = die_position_m(seen, t);
+    c.synthetic_m = x_seen + noise + camera_errors_.die_error_m(seen, x_seen);
     if (u_out < sc_.outlier_probability) c.synthetic_m += (u_sign < 0.5 ? -1.0 : 1.0) * sc_.pitch_m;
     return c;
   }
@@ -123,7 +127,8 @@ Capture SimulatedMachine::capture_scene(double roi_request_m) {
   const int n_dies = static_cast<int>(sc_.offsets_m.size());
   scene_.clear();
   for (int j = std::max(0, seen - 3); j <= std::min(n_dies - 1, seen + 3); ++j) {
-    const double xj = die_position_m(j, t) - c.roi_center_m;
+    const double world_j = die_position_m(j, t);
+    const double xj = world_j + camera_errors_.die_error_m(j, world_j) - c.roi_center_m;
     scene_.push_back({xj - half_blur, xj + half_blur, 0.0});
   }
   c.frame_seed = camera_->draw_frame_seed(rng_vis_);  // the draws render(scene_, rng_vis_, frame) takes
@@ -150,6 +155,7 @@ void SimulatedMachine::apply_force(double u_n) {
     ++limit_switch_ticks_;
     u_n = 0.0;
   }
+  camera_errors_.step(u_n);  // the drive's reaction shakes the camera's bridge
   const double f = u_n + sc_.force_noise_n * rng_force_.normal();
   if (ode_) {
     ode_->step(f);

@@ -90,7 +90,8 @@ struct EstimatorParams {
   bool gating = true;                            //!< chi-square innovation gate on
   double gate_probability = 0.9999;              //!< gate quantile, in (0.5, 1)
   //! Encoder plausibility gate [m], 0 = off: a sample whose innovation exceeds
-  //! max(encoder_gate_m, kEncoderGateSigmas sqrt(S)) is an outlier (a
+  //! max(encoder_gate_m, kEncoderGateSigmas sqrt(S), kEncoderGateSlipPeriods
+  //! |v| h) is an outlier (a
   //! glitch of the read head or of the link, not motion the table can make in
   //! one period); it is run as missing and counted (encoder_gated).  With
   //! bias augmented or none only: the threshold modes move the encoder's
@@ -212,6 +213,8 @@ class MultiRateKalmanFilter {
   bool last_encoder_gated() const { return last_gated_; }
   //! Multiple of the innovation's sigma below which the encoder gate never fires.
   static constexpr double kEncoderGateSigmas = 10.0;
+  //! Periods of motion at the estimated speed the encoder gate allows too.
+  static constexpr double kEncoderGateSlipPeriods = 2.0;
 
   //! Real-time safe.  One base-rate step: predict with the input applied over
   //! the previous period (ignored on the first tick), encoder update

@@ -17,6 +17,7 @@
 #include "poi_motion/estimation/multirate_kf.hpp"
 #include "poi_motion/model.hpp"
 #include "poi_motion/sim/camera.hpp"
+#include "poi_motion/sim/camera_errors.hpp"
 #include "poi_motion/sim/ode_table.hpp"
 #include "poi_motion/vision/die_localizer.hpp"
 
@@ -73,6 +74,7 @@ struct Scenario {
   Machine machine = Machine::kSynthetic;
   TableParams table;                     //!< full machine: the ODE table (plant fields from `plant`)
   CameraParams camera;                   //!< full machine: the renderer
+  CameraErrorParams camera_errors;       //!< the camera's error from its physical causes (both machines; ideal by default)
   LocalizerParams localizer;             //!< full machine: the die localiser
   double localizer_sigma_m = 0.05e-6;    //!< full machine: the localiser's accuracy (bench_vision: 0.043 um), the filter's R_v
 

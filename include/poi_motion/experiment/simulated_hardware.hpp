@@ -43,6 +43,11 @@ struct SimulatedHardwareOptions {
   bool vision_thread = true;
   //! read(k) waits for every frame due by k: deterministic, not real-time.
   bool wait_for_vision = false;
+  //! SCHED_FIFO priority of the vision thread (below the loop's), 0: normal
+  //! scheduling.  A real machine's image processing has a core or a
+  //! priority of its own; at normal priority a busy machine stalls it for
+  //! milliseconds, and frames later than the estimator's history are lost.
+  int vision_priority = 0;
 };
 
 class SimulatedHardware final : public HardwareInterface {
@@ -89,6 +94,8 @@ class SimulatedHardware final : public HardwareInterface {
   std::array<std::uint64_t, 5> vision_status() const;
   //! Longest render + locate of one frame on the vision thread [s].
   double vision_max_s() const { return vision_max_s_.load(std::memory_order_relaxed); }
+  //! The vision thread runs SCHED_FIFO at options.vision_priority (false: refused or not asked).
+  bool vision_fifo() const { return vision_fifo_.load(std::memory_order_acquire); }
 
  private:
   struct Job {
@@ -125,6 +132,7 @@ class SimulatedHardware final : public HardwareInterface {
   std::array<std::atomic<std::uint64_t>, 5> status_{};
   std::atomic<double> vision_max_s_{0.0};
   std::atomic<bool> quit_{false};
+  std::atomic<bool> vision_fifo_{false};
   std::atomic<bool> vision_busy_{false};   //!< a job is being rendered and located
   sem_t wake_;
   std::thread vision_;

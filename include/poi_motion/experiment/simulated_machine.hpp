@@ -19,6 +19,7 @@
 #include "poi_motion/experiment/scenario.hpp"
 #include "poi_motion/model.hpp"
 #include "poi_motion/sim/camera.hpp"
+#include "poi_motion/sim/camera_errors.hpp"
 #include "poi_motion/sim/ode_table.hpp"
 #include "poi_motion/statistics.hpp"
 
@@ -84,6 +85,8 @@ class SimulatedMachine {
   double poi_acceleration_m_per_s2() const;
   //! Accelerometer at the point of interest (noise density from the scenario).
   double accelerometer();
+  //! The camera's error sources (scenario camera_errors; ideal: all zero).
+  const CameraErrors& camera_errors() const { return camera_errors_; }
 
   const Scenario& scenario() const { return sc_; }
   double plant_time_s() const { return plant_s_; }    //!< wall time spent in apply_force
@@ -97,6 +100,7 @@ class SimulatedMachine {
   double acc_ = 0.0;
   std::unique_ptr<OdeTable> ode_;
   std::unique_ptr<CameraRenderer> camera_;
+  CameraErrors camera_errors_;  //!< the camera's error sources (their own random stream)
   std::vector<SceneDie> scene_;
   Rng rng_enc_, rng_vis_, rng_force_, rng_event_, rng_acc_;
   std::int64_t k_ = -1;

@@ -1,0 +1,289 @@
+// The camera's error sources (issue 14, sim/camera_errors.hpp): each one
+// alone against what it must be (closed-form responses of the mode, standard
+// deviations, periods, the spectrum's peak), the faithful profile's total over
+// Scenario 1, and the machine adding them to what it measures.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <numeric>
+#include <string>
+#include <vector>
+
+#include "poi_motion/experiment/closed_loop.hpp"
+#include "poi_motion/experiment/scenario.hpp"
+#include "poi_motion/experiment/simulated_machine.hpp"
+#include "poi_motion/sim/camera_errors.hpp"
+#include "poi_motion/validation.hpp"
+
+using namespace poi_motion;
+
+namespace {
+
+const std::string kConfig = std::string(POI_MOTION_SOURCE_DIR) + "/config/";
+constexpr double kH = 125e-6;
+
+double sample_std(const std::vector<double>& x) {
+  const double m = std::accumulate(x.begin(), x.end(), 0.0) / static_cast<double>(x.size());
+  double s = 0.0;
+  for (double v : x) s += (v - m) * (v - m);
+  return std::sqrt(s / static_cast<double>(x.size() - 1));
+}
+
+double rms(const std::vector<double>& x) {
+  double s = 0.0;
+  for (double v : x) s += v * v;
+  return std::sqrt(s / static_cast<double>(x.size()));
+}
+
+//! Only the given source on.
+CameraErrorParams none() {
+  CameraErrorParams p;  // the defaults are the ideal camera
+  return p;
+}
+
+}  // namespace
+
+TEST(CameraErrors, TheIdealCameraAddsNothing) {
+  const CameraErrorParams p = none();
+  ASSERT_TRUE(p.ideal());
+  CameraErrors e(p, kH, 10, 1);
+  for (int k = 0; k < 1000; ++k) {
+    e.step(100.0 * std::sin(k * 0.01));
+    EXPECT_EQ(e.frame_error_m(k % 10, 1e-3 * k, 0.1), 0.0);
+  }
+  EXPECT_FALSE(CameraErrorParams::faithful(50e-6).ideal());
+}
+
+// GIVEN the mode alone (120 Hz, 3 %, 25 nm/N) WHEN a 10 N step of drive force
+// is held THEN the camera settles at the static deflection 250 nm and rings at
+// the damped frequency w sqrt(1 - z^2) with the logarithmic decrement
+// 2 pi z / sqrt(1 - z^2) (the closed-form step response of a second-order mode).
+TEST(CameraErrors, TheVibrationIsTheSecondOrderModeDrivenByTheForce) {
+  CameraErrorParams p = none();
+  p.vibration_m_per_n = 25e-9;
+  CameraErrors e(p, kH, 1, 1);
+  std::vector<double> c;
+  for (int k = 0; k < 8000 * 3; ++k) {
+    e.step(10.0);
+    c.push_back(e.vibration_m());
+  }
+  EXPECT_NEAR(c.back(), 250e-9, 1e-12);
+  // Peaks of the ringing about the static value.
+  std::vector<int> peaks;
+  for (std::size_t k = 1; k + 1 < c.size() && peaks.size() < 6; ++k) {
+    if (c[k] > c[k - 1] && c[k] >= c[k + 1] && c[k] > 250e-9) peaks.push_back(static_cast<int>(k));
+  }
+  ASSERT_GE(peaks.size(), 3u);
+  const double z = 0.03, w = 2.0 * M_PI * 120.0, wd = w * std::sqrt(1.0 - z * z);
+  const double period_s = (peaks[2] - peaks[0]) * kH / 2.0;
+  EXPECT_NEAR(period_s, 2.0 * M_PI / wd, 2.0 * kH);
+  const double a0 = c[static_cast<std::size_t>(peaks[0])] - 250e-9, a1 = c[static_cast<std::size_t>(peaks[1])] - 250e-9;
+  EXPECT_NEAR(std::log(a0 / a1), 2.0 * M_PI * z / std::sqrt(1.0 - z * z), 0.01);
+  // The first overshoot of a step: exp(-pi z / sqrt(1 - z^2)) of the final value.
+  EXPECT_NEAR(a0 / 250e-9, std::exp(-M_PI * z / std::sqrt(1.0 - z * z)), 0.02);
+}
+
+// GIVEN the floor excitation alone (0.3 um) WHEN the camera stands still for
+// 60 s THEN the mode's standard deviation is 0.3 um, its autocorrelation
+// rings at the mode, and the spectrum peaks at 120 Hz.
+TEST(CameraErrors, TheFloorExcitesTheModeToItsStandardDeviationAndPeaksAtItsFrequency) {
+  CameraErrorParams p = none();
+  p.vibration_floor_m = 0.3e-6;
+  CameraErrors e(p, kH, 1, 7);
+  const int n = 8000 * 60;
+  std::vector<double> c(static_cast<std::size_t>(n));
+  for (int k = 0; k < n; ++k) {
+    e.step(0.0);
+    c[static_cast<std::size_t>(k)] = e.vibration_m();
+  }
+  const double s = sample_std(c);
+  std::printf("[ measured ] floor: std %.4f um (0.3)\n", s * 1e6);
+  EXPECT_NEAR(s, 0.3e-6, 0.02e-6);
+  // Periodogram at 1 Hz steps from 20 to 400 Hz (segments of 1 s, averaged).
+  double best_f = 0.0, best_p = 0.0;
+  for (int f = 20; f <= 400; ++f) {
+    double pw = 0.0;
+    for (int seg = 0; seg < 60; ++seg) {
+      double re = 0.0, im = 0.0;
+      for (int k = 0; k < 8000; ++k) {
+        const double x = c[static_cast<std::size_t>(seg * 8000 + k)], ph = 2.0 * M_PI * f * k * kH;
+        re += x * std::cos(ph);
+        im += x * std::sin(ph);
+      }
+      pw += re * re + im * im;
+    }
+    if (pw > best_p) {
+      best_p = pw;
+      best_f = f;
+    }
+  }
+  std::printf("[ measured ] floor: spectrum peak at %.0f Hz\n", best_f);
+  EXPECT_NEAR(best_f, 120.0, 3.0);
+  // Correlated, not white: the autocorrelation half a mode period later is strongly negative.
+  const std::size_t lag = static_cast<std::size_t>(std::round(0.5 / 120.0 / kH));
+  double r0 = 0.0, rl = 0.0;
+  for (std::size_t k = 0; k + lag < c.size(); ++k) {
+    r0 += c[k] * c[k];
+    rl += c[k] * c[k + lag];
+  }
+  EXPECT_LT(rl / r0, -0.5);
+}
+
+TEST(CameraErrors, EdgesAreFixedPerDieAndALittleNewPerFrame) {
+  CameraErrorParams p = none();
+  p.edge_die_sigma_m = 1.8e-6;
+  CameraErrors e(p, kH, 20000, 3);
+  std::vector<double> edges;
+  for (int d = 0; d < 20000; ++d) edges.push_back(e.edge_m(d));
+  EXPECT_NEAR(sample_std(edges), 1.8e-6, 0.05e-6);
+  for (int k = 0; k < 100; ++k) {
+    e.step(50.0);
+    EXPECT_EQ(e.frame_error_m(17, 0.0, 0.1), edges[17]) << "the edge of a die does not change";
+  }
+  p.edge_die_sigma_m = 0.0;
+  p.edge_frame_sigma_m = 0.1e-6;
+  CameraErrors f(p, kH, 1, 3);
+  std::vector<double> frames;
+  for (int k = 0; k < 20000; ++k) frames.push_back(f.frame_error_m(0, 0.0, 0.0));
+  EXPECT_NEAR(sample_std(frames), 0.1e-6, 0.003e-6);
+}
+
+TEST(CameraErrors, TheDriftIsAnOffsetPerRunAndARandomWalk) {
+  CameraErrorParams p = none();
+  p.drift_offset_sigma_m = 1.5e-6;
+  std::vector<double> offsets;
+  for (std::uint64_t seed = 1; seed <= 4000; ++seed) offsets.push_back(CameraErrors(p, kH, 1, seed).drift_m());
+  EXPECT_NEAR(sample_std(offsets), 1.5e-6, 0.06e-6);
+  p.drift_offset_sigma_m = 0.0;
+  p.drift_random_walk_m_per_sqrt_s = 0.5e-6;
+  std::vector<double> after_1s;
+  for (std::uint64_t seed = 1; seed <= 1000; ++seed) {
+    CameraErrors e(p, kH, 1, seed);
+    for (int k = 0; k < 8000; ++k) e.step(0.0);
+    after_1s.push_back(e.drift_m());
+  }
+  EXPECT_NEAR(sample_std(after_1s), 0.5e-6, 0.035e-6) << "sigma sqrt(t) after 1 s";
+}
+
+TEST(CameraErrors, TheCalibrationResidualDependsOnThePlaceInTheField) {
+  CameraErrorParams p = none();
+  p.calibration_sigma_m = 0.8e-6;
+  p.calibration_period_m = 300e-6;
+  CameraErrors e(p, kH, 1, 11);
+  std::vector<double> over_field;
+  for (int i = 0; i < 30000; ++i) over_field.push_back(e.calibration_m(-1.5e-3 + i * 1e-7));  // 3 mm: 10 periods
+  EXPECT_NEAR(rms(over_field), 0.8e-6, 0.01e-6);
+  for (double x : {-1e-3, 0.0, 0.37e-3}) EXPECT_NEAR(e.calibration_m(x + 300e-6), e.calibration_m(x), 1e-15);
+  EXPECT_EQ(e.frame_error_m(0, 0.1e-3, 0.0), e.calibration_m(0.1e-3)) << "the same place, the same error";
+  p.calibration_sigma_m = 0.0;
+  p.calibration_scale = 2e-4;
+  CameraErrors s(p, kH, 1, 11);
+  EXPECT_DOUBLE_EQ(s.calibration_m(1e-3), 2e-7);
+}
+
+TEST(CameraErrors, TheExposureStampAndTheTriggerJitterFollowTheVelocity) {
+  CameraErrorParams p = none();
+  p.stamp_offset_s = 25e-6;  // stamped at the trigger of a 50 us exposure
+  CameraErrors e(p, kH, 1, 5);
+  EXPECT_DOUBLE_EQ(e.frame_error_m(0, 0.0, 0.02), 0.02 * 25e-6);
+  EXPECT_EQ(e.frame_error_m(0, 0.0, 0.0), 0.0);
+  p.stamp_offset_s = 0.0;
+  p.trigger_jitter_s = 10e-6;
+  CameraErrors j(p, kH, 1, 5);
+  std::vector<double> err;
+  for (int k = 0; k < 20000; ++k) err.push_back(j.frame_error_m(0, 0.0, 0.01));
+  EXPECT_NEAR(sample_std(err), 0.01 * 10e-6, 0.004 * 0.01 * 10e-6);
+}
+
+// GIVEN Scenario 1 (its forces and its motion from the closed loop, 200
+// seeds) WHEN the faithful camera measures a frame every millisecond THEN the
+// error of the measured die position totals about 3.5 um (1 sigma), and the
+// vibration is about 2.4 um during the moves, well below that at the
+// end of a die.
+TEST(CameraErrors, TheFaithfulProfileTotalsAbout3p5UmOverScenario1) {
+  const Scenario sc = load_scenario(kConfig + "scenario1_hv1.yaml");
+  const CameraErrorParams p = CameraErrorParams::faithful(sc.camera.exposure_s);
+  std::vector<double> total, vib_moving, vib_rest;
+  RunOptions o;
+  o.record_series = true;
+  for (std::uint64_t seed = 1; seed <= 200; ++seed) {
+    o.seed = seed;
+    const RunResult r = run_closed_loop(sc, o);
+    CameraErrors e(p, sc.h_encoder_s, sc.offsets_m.size(), seed);
+    const int n = sc.ticks_per_iteration();
+    for (std::size_t k = 0; k + 1 < r.series.size(); ++k) {
+      const TickRecord& t = r.series[k];
+      const int in_die = static_cast<int>(k) % n;
+      if (k % 8 == 0) {
+        const double v = (r.series[k + 1].z_true_m - t.z_true_m) / sc.h_encoder_s;
+        total.push_back(e.frame_error_m(t.die - 1, t.z_true_m, v));
+        if (in_die < 200) vib_moving.push_back(e.vibration_m());  // the move and its settling: 25 ms
+        if (in_die >= 280) vib_rest.push_back(e.vibration_m());   // the die's last 15 ms
+      }
+      e.step(t.u_n);
+    }
+  }
+  const double s_total = sample_std(total), s_moving = rms(vib_moving), s_rest = rms(vib_rest);
+  std::printf("[ measured ] faithful, Scenario 1, 200 seeds: total %.2f um (1 sigma); vibration %.2f um in the "
+              "first 25 ms of a die, %.2f um in its last 15 ms\n",
+              s_total * 1e6, s_moving * 1e6, s_rest * 1e6);
+  EXPECT_NEAR(s_total, 3.5e-6, 0.5e-6);
+  EXPECT_NEAR(s_moving, 2.4e-6, 0.5e-6);
+  EXPECT_LT(s_rest, 0.6 * s_moving) << "largest during and just after the moves";
+}
+
+// GIVEN the faithful profile WHEN the synthetic machine measures THEN what it
+// reports is the die's true position plus its white noise plus the camera's
+// error (bit for bit), and the ideal profile leaves its numbers as they were.
+TEST(CameraErrors, TheMachineAddsThemToWhatItMeasures) {
+  Scenario sc = parse_scenario("dies: {offsets_um: [20, 15, 10]}\ncamera_errors: {profile: faithful}\n"
+                               "sensors: {sigma_vision_um: 0.000001}\n");
+  SimulatedMachine m(sc, 4);
+  cv::Mat frame;
+  int frames = 0;
+  for (std::int64_t k = 0; k < sc.total_ticks(); ++k) {
+    m.begin_tick(k);
+    const Capture c = m.capture(0.0, frame);
+    if (c.captured) {
+      const double truth = m.die_position_m(c.die, m.time_s());
+      EXPECT_NEAR(c.synthetic_m - truth, m.camera_errors().die_error_m(c.die, truth), 1e-11);
+      ++frames;
+    }
+    m.encoder();
+    m.apply_force(20.0 * std::sin(2.0 * M_PI * 30.0 * m.time_s()));
+  }
+  EXPECT_GT(frames, 100);
+  // Ideal: the golden runs are unchanged (run_closed_loop with and without the section).
+  const Scenario a = load_scenario(kConfig + "scenario1_hv1.yaml");
+  Scenario b = a;
+  b.camera_errors = CameraErrorParams{};
+  RunOptions o;
+  o.seed = 2;
+  const RunResult ra = run_closed_loop(a, o), rb = run_closed_loop(b, o);
+  ASSERT_EQ(ra.dies.size(), rb.dies.size());
+  for (std::size_t i = 0; i < ra.dies.size(); ++i) EXPECT_EQ(ra.dies[i].sse_m, rb.dies[i].sse_m);
+}
+
+TEST(CameraErrors, ScenarioKeysNameTheirUnitsAndAreChecked) {
+  const Scenario f = parse_scenario("dies: {offsets_um: [0]}\ncamera_errors: {profile: faithful, edge_die_um: 1.0}\n");
+  EXPECT_DOUBLE_EQ(f.camera_errors.edge_die_sigma_m, 1e-6);
+  EXPECT_DOUBLE_EQ(f.camera_errors.vibration_m_per_n, 45e-9);
+  EXPECT_DOUBLE_EQ(f.camera_errors.stamp_offset_s, 0.5 * f.camera.exposure_s);
+  EXPECT_TRUE(parse_scenario("dies: {offsets_um: [0]}\n").camera_errors.ideal());
+  const auto error_of = [](const std::string& yaml) {
+    try {
+      parse_scenario("dies: {offsets_um: [0]}\n" + yaml);
+    } catch (const ConfigError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(error_of("camera_errors: {profile: real}\n").find("camera_errors.profile = 'real'"), std::string::npos);
+  EXPECT_NE(error_of("camera_errors: {vibration_damping: 1.5}\n").find("camera_errors.vibration_damping"),
+            std::string::npos);
+  EXPECT_NE(error_of("camera_errors: {edge_die_um: -1}\n").find("camera_errors.edge_die_um"), std::string::npos);
+  EXPECT_NE(error_of("camera_errors: {vibraton_hz: 100}\n").find("unknown key 'camera_errors.vibraton_hz'"),
+            std::string::npos);
+}
