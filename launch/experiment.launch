@@ -94,6 +94,8 @@
         <param name="wall_clock" value="$(eval not sim_time)"/>
         <!-- wall clock: the ROS transport stalls for a few ms now and then on a machine without a real-time kernel -->
         <param if="$(eval not sim_time)" name="max_encoder_gap_ticks" value="$(arg wall_clock_encoder_gap_ticks)"/>
+        <!-- wall clock: a late command leaves the model's prediction tens to hundreds of um off -->
+        <param if="$(eval not sim_time)" name="encoder_gate_um" value="1000"/>
         <param name="rt_cpu" value="$(arg controller_rt_cpu)"/>
         <param name="rt_priority" value="$(arg controller_rt_priority)"/>
         <param name="job" value="goal"/>
@@ -140,6 +142,8 @@
         <param name="wall_clock" value="$(eval not sim_time)"/>
         <!-- wall clock: the ROS transport stalls for a few ms now and then on a machine without a real-time kernel -->
         <param if="$(eval not sim_time)" name="max_encoder_gap_ticks" value="$(arg wall_clock_encoder_gap_ticks)"/>
+        <!-- wall clock: a late command leaves the model's prediction tens to hundreds of um off -->
+        <param if="$(eval not sim_time)" name="encoder_gate_um" value="1000"/>
         <param name="rt_cpu" value="$(arg controller_rt_cpu)"/>
         <param name="rt_priority" value="$(arg controller_rt_priority)"/>
         <param name="job" value="goal"/>

@@ -125,7 +125,7 @@ def run_ros(periods, priority, nodelets, folder):
     """One ROS run in a process of its own (rospy joins one master per process)."""
     out = subprocess.run(["/usr/bin/python3", os.path.abspath(__file__), "--ros-one",
                           "nodelets" if nodelets else "nodes", "--periods", str(periods), "--priority", str(priority),
-                          "--ros-cpus", "%d,%d" % tuple(CPUS)],
+                          "--ros-cpus=%d,%d" % tuple(CPUS)],  # "=": a value "-1,-1" is not an option
                          capture_output=True, text=True, timeout=periods * 125e-6 * 4 + 300)
     if out.returncode != 0:
         sys.exit("bench_realtime: the ROS run failed: %s" % (out.stderr.strip() or out.stdout.strip())[-2000:])

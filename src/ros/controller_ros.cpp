@@ -43,6 +43,13 @@ poi_motion::Scenario controller_scenario(const ros::NodeHandle& pnh) {
   // gives 80 ticks, 10 ms, there).
   sc.supervisor.max_encoder_gap_ticks = optional_param(pnh, "max_encoder_gap_ticks", sc.supervisor.max_encoder_gap_ticks,
                                                        "an integer", 1, 1000000);
+  // ~encoder_gate_um: the estimator's encoder plausibility gate.  In the
+  // wall-clock mode a command reaches the machine late now and then (after a
+  // stall the machine held the previous force, or its watchdog's 0 N), and the
+  // model's prediction is then off by tens to hundreds of um: experiment.launch
+  // widens the gate to 1 mm there (a glitch of a read head is still caught).
+  sc.estimator.encoder_gate_m =
+      1e-6 * optional_param(pnh, "encoder_gate_um", sc.estimator.encoder_gate_m * 1e6, "a number of um", 0.0, 1e6);
   sc.validate();
   return sc;
 }
