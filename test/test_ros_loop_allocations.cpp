@@ -212,6 +212,7 @@ TEST(RosLoop, TheWallClockLoopAllocatesNothingAndTakesNoLock) {
   // The fake machine is a thread at normal priority: a gap of its samples on
   // a busy machine must not fault the job (its figures are not the point here).
   pnh.setParam("max_encoder_gap_ticks", 4000);
+  pnh.setParam("encoder_gate_um", 1000.0);  // as experiment.launch gives the wall-clock mode
   std::mutex diag_mutex;
   diagnostic_msgs::DiagnosticStatus last;
   ros::Subscriber diag_sub = nh.subscribe<diagnostic_msgs::DiagnosticArray>(
