@@ -58,6 +58,8 @@ class Hygiene(unittest.TestCase):
         files = sorted(glob.glob(os.path.join(TEST_DIR, "*_checker.py")))
         for path in glob.glob(os.path.join(TEST_DIR, "*.test")):
             for t in ET.parse(path).getroot().iter("test"):
+                if os.path.isfile(os.path.join(TEST_DIR, t.get("type") + ".cpp")):
+                    continue  # a gtest (add_rostest_gtest): no subprocesses, bounded by its time-limit
                 self.assertIn(os.path.join(TEST_DIR, t.get("type")), files, path)
         checked = 0
         for path in files:
