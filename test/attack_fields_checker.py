@@ -217,6 +217,15 @@ class AttackFields(unittest.TestCase):
             seen += more
             a_ctl, a_sim = g.snapshot(CTL)[0], g.snapshot(SIM)[0]
             before, after = (b_ctl, a_ctl) if comp == CTL else (b_sim, a_sim)
+            # A forged message can still be on its way on a loaded machine (our
+            # publisher's thread, TCP): before calling it uncounted, give it 3 s
+            # more of diagnostics.
+            t_late = time.time()
+            while keys is not None and isinstance(counted, int) and time.time() - t_late < 3.0 and \
+                    sum(ac.deltas(before, after, keys).values()) < counted:
+                time.sleep(0.1)
+                a_ctl, a_sim = g.snapshot(CTL)[0], g.snapshot(SIM)[0]
+                after = a_ctl if comp == CTL else a_sim
             obs, passed = [], ok_wait
             if not ok_wait:
                 obs.append("HANG: no diagnostics for 20 s" if latest["done"] is None else "the run ended meanwhile")
@@ -271,7 +280,16 @@ class AttackFields(unittest.TestCase):
                 pid = pids[node]
                 os.kill(pid, signal.SIGSTOP)
                 try:
-                    time.sleep(0.05)  # our subscriber has the last sample the loop published
+                    # Our subscriber has the last sample the held node published: no new
+                    # one for 50 ms (on a loaded machine rospy can lag the 4 kHz topic by
+                    # more than that, and a forged "k+1" was then the controller's k).
+                    seen, t_hold = None, time.time()
+                    while time.time() - t_hold < 3.0:
+                        time.sleep(0.05)
+                        now = latest["enc"].tick
+                        if now == seen:
+                            break
+                        seen = now
                     msg = make(latest["enc"])
                     for pub, m in (msg if isinstance(msg, list) else [msg]):
                         pub.publish(m)
