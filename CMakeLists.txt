@@ -100,6 +100,7 @@ set_target_properties(poi_motion_sim PROPERTIES POSITION_INDEPENDENT_CODE ON)
 # the ROS 2 one, with its headers under /usr/include/{pluginlib,class_loader}.
 add_library(poi_motion_ros
   src/ros/params.cpp
+  src/ros/realtime_io.cpp
   src/ros/table_sim_ros.cpp
   src/ros/vision_ros.cpp
   src/ros/controller_ros.cpp

@@ -14,6 +14,9 @@
   <arg name="controller_rt_cpu" default="-1"/>  <!-- sim_time false: pin the controller's real-time loop to this CPU (-1: none) -->
   <arg name="sim_rt_cpu" default="-1"/>         <!-- sim_time false: pin the simulator's real-time loop to this CPU (-1: none) -->
   <arg name="controller_rt_priority" default="80"/>  <!-- sim_time false: SCHED_FIFO priority of the controller's loop (0: none) -->
+  <arg name="controller_io_rt_priority" default="-1"/>  <!-- sim_time false: SCHED_FIFO priority of the controller's sensor, command and roscpp poll threads (0: none; -1: five below its loop) -->
+  <arg name="sim_io_rt_priority" default="-1"/>  <!-- sim_time false: the simulator's command and roscpp poll threads (0: none; -1: five below its loop) -->
+  <arg name="rt_poll_thread" default="false"/>  <!-- sim_time false: roscpp's poll thread (all socket reads and writes of a process) at the io priority too -->
   <arg name="sim_rt_priority" default="70"/>    <!-- sim_time false: the simulator's, below the controller's: when both are due on one CPU the controller runs first -->
   <arg name="fusion" default=""/>               <!-- larsen | repropagate; empty: the scenario's -->
   <arg name="bias" default=""/>                 <!-- augmented | threshold | threshold_literal | none -->
@@ -60,6 +63,8 @@
         <param name="lockstep" value="$(arg sim_time)"/>
         <param name="rt_cpu" value="$(arg sim_rt_cpu)"/>
         <param name="rt_priority" value="$(arg sim_rt_priority)"/>
+        <param if="$(eval int(sim_io_rt_priority) >= 0)" name="io_rt_priority" value="$(arg sim_io_rt_priority)"/>
+        <param name="rt_poll_thread" value="$(arg rt_poll_thread)"/>
         <param name="shutdown_when_done" value="$(arg shutdown_when_done)"/>
         <param name="wait_for_evaluator" value="true"/>
         <param name="wait_for_recorder" value="$(arg record)"/>
@@ -98,6 +103,8 @@
         <param if="$(eval not sim_time)" name="encoder_gate_um" value="1000"/>
         <param name="rt_cpu" value="$(arg controller_rt_cpu)"/>
         <param name="rt_priority" value="$(arg controller_rt_priority)"/>
+        <param if="$(eval int(controller_io_rt_priority) >= 0)" name="io_rt_priority" value="$(arg controller_io_rt_priority)"/>
+        <param name="rt_poll_thread" value="$(arg rt_poll_thread)"/>
         <param name="job" value="goal"/>
       </node>
     </group>
@@ -111,6 +118,8 @@
         <param name="lockstep" value="$(arg sim_time)"/>
         <param name="rt_cpu" value="$(arg sim_rt_cpu)"/>
         <param name="rt_priority" value="$(arg sim_rt_priority)"/>
+        <param if="$(eval int(sim_io_rt_priority) >= 0)" name="io_rt_priority" value="$(arg sim_io_rt_priority)"/>
+        <param name="rt_poll_thread" value="$(arg rt_poll_thread)"/>
         <param name="shutdown_when_done" value="$(arg shutdown_when_done)"/>
         <param name="wait_for_evaluator" value="true"/>
         <param name="wait_for_recorder" value="$(arg record)"/>
@@ -146,6 +155,8 @@
         <param if="$(eval not sim_time)" name="encoder_gate_um" value="1000"/>
         <param name="rt_cpu" value="$(arg controller_rt_cpu)"/>
         <param name="rt_priority" value="$(arg controller_rt_priority)"/>
+        <param if="$(eval int(controller_io_rt_priority) >= 0)" name="io_rt_priority" value="$(arg controller_io_rt_priority)"/>
+        <param name="rt_poll_thread" value="$(arg rt_poll_thread)"/>
         <param name="job" value="goal"/>
       </node>
     </group>

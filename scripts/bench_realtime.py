@@ -216,9 +216,13 @@ def run_ros_here(periods, priority, nodelets, folder):
             "extra": ("controller process VmRSS %d kB at 5 s, %d kB at most, %d kB at the end; " % (
                 rss[0], max(rss), rss[-1]) if rss else "") +
                      "encoder %.0f Hz (rostopic hz, median of %d windows; %+.2f %% of 8000); periods without a "
-                     "sample %s, superseded %s; simulator late ticks %s; supervisor %s" % (
+                     "sample %s, ticks without theirs %s, late samples %s, encoder age p50/p99 %s/%s us; simulator late "
+                     "ticks %s; supervisor %s" % (
                          hz_median, len(hz), (hz_median / 8000.0 - 1.0) * 100.0,
-                         ctl.get("periods without an encoder sample"), ctl.get("encoder samples superseded"),
+                         ctl.get("periods without an encoder sample"),
+                         ctl.get("ticks run without their sample (overdue)"),
+                         ctl.get("encoder samples after their tick (late)"),
+                         ctl.get("encoder age p50 [us]"), ctl.get("encoder age p99 [us]"),
                          sim.get("late ticks (> one period)", "?"), ctl.get("supervisor state") + (
                              "" if ctl.get("supervisor reason") in (None, "none") else " (%s)" % ctl["supervisor reason"]))}
 

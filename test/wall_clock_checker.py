@@ -21,7 +21,8 @@ from pipeline_checker import import_messages  # noqa: E402
 
 KEYS = ("deadline misses", "loop ticks", "loop lateness p50 [us]", "loop lateness p99 [us]",
         "loop lateness p99.9 [us]", "loop lateness max [us]", "loop lateness samples",
-        "periods without an encoder sample", "encoder samples superseded", "encoder queue dropped",
+        "periods without an encoder sample", "ticks run without their sample (overdue)",
+        "encoder samples after their tick (late)", "encoder age p50 [us]", "encoder age p99 [us]", "encoder queue dropped",
         "measurement queue dropped", "telemetry dropped", "SCHED_FIFO", "memory locked")
 
 
@@ -49,9 +50,16 @@ class WallClock(unittest.TestCase):
             n = int(d["loop lateness samples"])
             misses = int(d["deadline misses"])
             print("tick %s: loop lateness p50 %.1f us, p99 %.1f us, max %.1f us over %d ticks; %d deadline misses; "
-                  "%s periods without an encoder sample, %s superseded; SCHED_FIFO %s" % (
+                  "%s periods without an encoder sample, %s ticks without theirs, %s late samples; encoder age p50 %s us; "
+                  "SCHED_FIFO %s" % (
                       d["tick"], p50, p99, mx, n, misses, d["periods without an encoder sample"],
-                      d["encoder samples superseded"], d["SCHED_FIFO"]))
+                      d["ticks run without their sample (overdue)"], d["encoder samples after their tick (late)"],
+                      d["encoder age p50 [us]"], d["SCHED_FIFO"]))
+            # Every tick the machine ran, the loop ran: with its sample, or
+            # without it when it was overdue (then counted, and a late one is
+            # counted when it comes).
+            self.assertLessEqual(int(d["encoder samples after their tick (late)"]),
+                                 int(d["ticks run without their sample (overdue)"]))
             self.assertIn(d["SCHED_FIFO"], ("true", "false"))
             if d["SCHED_FIFO"] == "false":
                 self.assertIn("real-time refusals", d)  # a refusal always says why

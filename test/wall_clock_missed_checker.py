@@ -46,6 +46,7 @@ class WallClockMissed(unittest.TestCase):
         from std_msgs.msg import UInt64
         lock = threading.Lock()
         rows, diags = [], []
+        # (the launch's summary_listeners: the simulator starts once this listens)
         rospy.Subscriber("/sim/trial_summary", TrialSummary, lambda m: rows.append(m), queue_size=100)
 
         def on_diag(arr):
@@ -67,15 +68,25 @@ class WallClockMissed(unittest.TestCase):
             time.sleep(PAUSE_S)
         finally:
             os.kill(pid, signal.SIGCONT)
-        wait_for("the last die", lambda: rows and rows[-1].last)
+        # The machine's last tick (not the evaluator's last die: how well the
+        # stalled, unsupervised loop places dies is not this test's business).
+        wait_for("the simulator's last tick",
+                 lambda: diags and diags[-1][2]["ticks done"] == diags[-1][2]["ticks total"])
         closed = rospy.wait_for_message("/recorder/closed", UInt64, timeout=60).data
         self.assertGreater(closed, 0)
 
         import rosbag
-        applied, commands = {}, {}
+        applied, commands, repeats = {}, {}, 0
         with rosbag.Bag(rospy.get_param("~bag")) as bag:
             for topic, m, _ in bag.read_messages(topics=["/applied_force", "/command"]):
                 d = applied if topic == "/applied_force" else commands
+                if topic == "/command" and m.tick in d:
+                    # The answer to a sample the machine sent again (it holds its
+                    # first tick until answered): the same command once more.
+                    self.assertEqual((m.force_n, m.camera_roi_m), (d[m.tick].force_n, d[m.tick].camera_roi_m),
+                                     "/command: two different commands for tick %d" % m.tick)
+                    repeats += 1
+                    continue
                 self.assertNotIn(m.tick, d, "%s: two messages for tick %d" % (topic, m.tick))
                 d[m.tick] = m
         with lock:
@@ -149,7 +160,8 @@ class WallClockMissed(unittest.TestCase):
                                 PAUSE_S * 1e3, round(PAUSE_S / 125e-6)))
         self.assertGreater(checked, 0)
         # The pause (40 ms = 320 ticks) outlasts the watchdog: those ticks ran at 0 N.
-        print("watchdog (%d ticks): %d ticks at 0 N" % (timeout_ticks, watchdog))
+        print("watchdog (%d ticks): %d ticks at 0 N; %d commands sent again for a repeated sample" % (
+            timeout_ticks, watchdog, repeats))
         self.assertGreater(watchdog, 0)
         self.assertLessEqual(longest, timeout_ticks)
         self.assertGreater(missed, 0)

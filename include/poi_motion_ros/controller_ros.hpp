@@ -62,23 +62,30 @@
 // CLOCK_MONOTONIC, SCHED_FIFO when granted), the way a drive's control loop
 // runs, and the topics are its hardware interface.  The encoder and
 // measurement callbacks check every field and push the sample into a
-// lock-free queue (full: dropped and counted); at each deadline the loop takes
-// the newest encoder sample (older ones are superseded, counted), or, in the
-// periods it runs late to catch up after a late tick, the next one in order
-// (up to the supervisor's max_encoder_gap_ticks queued); a period without
-// one runs encoder-less and is counted.  It hands the measurements to the
+// lock-free queue (full: dropped and counted).  The loop runs the machine's
+// ticks, each once and in order (the encoder is the clock: its tick t is the
+// machine's tick t): at each deadline every sample that came is run in order,
+// a gap in the ticks without samples first; a period that brings none waits
+// for the next sample until it is ~encoder_wait_ticks periods overdue by the
+// cadence of the samples before it, then runs that tick without it (counted);
+// a sample that comes after its tick ran is late (counted) and answered with
+// the command that tick produced.  It hands the measurements to the
 // core with their capture stamps (the control period whose encoder sample was
 // taken nearest the capture), ticks, and pushes what the tick produced into a
-// lock-free queue.  A publisher thread drains that queue: the command first,
-// then the state estimate, the supervisor, the task, the action's feedback
-// and result, and /diagnostics with the loop's wake-up lateness (p50 / p99 /
+// lock-free queue.  The command goes out first, from a thread of its own
+// (SCHED_FIFO ~io_rt_priority, as the sensor callbacks' and roscpp's poll
+// thread: realtime_io.hpp); a publisher thread drains the rest: the state
+// estimate, the supervisor, the task, the action's feedback and result, and
+// /diagnostics with the loop's wake-up lateness (p50 / p99 /
 // p99.9 / max), its misses (woken more than one period late) and what the
 // operating system granted.  Goals, cancels and controller/reset_fault reach
 // the loop through atomics.  Inside the loop: no allocation, no lock, no log
-// call, no ROS call.  Stamps are ROS time: the loop's tick k is stamped
-// t0 + k h, t0 the ROS time of its first tick.  The loop starts with the
-// first encoder sample; once the job is done, a period without a sample is
-// not ticked (the machine has stopped).
+// call, no ROS call.  Stamps are ROS time, the machine's: a tick is stamped
+// with its sample's stamp (without one, the latest sample's advanced by the
+// ticks since).  The loop starts
+// with the first encoder sample; until a later tick comes (the simulator holds
+// its first until answered) and once the job is done, no tick runs without
+// its sample.
 //
 // Threading otherwise: the callbacks lock one mutex (uncontended in a
 // single-threaded spinner), so a multi-threaded callback queue is safe too;
@@ -113,6 +120,7 @@
 #include "poi_motion/experiment/closed_loop.hpp"
 #include "poi_motion/rt/realtime_loop.hpp"
 #include "poi_motion/rt/spsc_queue.hpp"
+#include "poi_motion_ros/realtime_io.hpp"
 
 namespace poi_motion_ros {
 
@@ -151,8 +159,9 @@ class ControllerRos {
     std::uint64_t encoder_tick = 0;  //!< the encoder sample it answers (the machine's tick)
     ros::Time stamp;                 //!< of the command and the state estimate (the sample's, or the loop's tick)
     ros::Time tick_stamp;            //!< of the task and the supervisor (k h in lock-step; the loop's tick)
-    double lateness_s = 0.0;         //!< wall-clock mode: how late the loop woke [s]
     double previous_tick_s = 0.0;    //!< wall-clock mode: how long the loop's previous tick took [s]
+    double encoder_age_s = -1.0;     //!< wall-clock mode: the new sample's age when the tick took it [s]
+                                     //!< (ROS time now less its stamp); < 0: no new sample
     bool outputs = true;             //!< command and state estimate (false: a gap filled encoder-less)
     bool command = true;             //!< the command too (wall clock: a new encoder sample came)
     double force_n = 0.0, roi_m = 0.0;
@@ -190,7 +199,9 @@ class ControllerRos {
   void publish_tick(const TickSnapshot& s);
   //! Wall-clock mode: the loop thread's body and the publisher thread's.
   static bool loop_step(void* self, std::uint64_t n, double lateness_s);
-  bool loop_tick(double lateness_s);
+  bool loop_tick(std::uint64_t period, double lateness_s);
+  //! Runs the machine's tick loop_next_tick_ (with its sample `in`, or without: have false).
+  void loop_run_tick(bool have, const EncoderIn& in);
   void publisher_main();
   void start_realtime(const ros::NodeHandle& pnh);
   //! Plausibility of a measurement (lock-step and wall-clock); false: counted and refused.
@@ -277,7 +288,17 @@ class ControllerRos {
 
   // Wall-clock mode: the real-time loop and its lock-free paths.
   std::unique_ptr<ros::CallbackQueue> sensor_queue_;  //!< the sensor callbacks' (wall clock)
-  std::unique_ptr<ros::AsyncSpinner> sensor_spinner_;
+  std::unique_ptr<RealtimeSpinner> sensor_spinner_;     //!< their thread, SCHED_FIFO ~io_rt_priority
+  //! A command on its way from the loop to its publisher thread.
+  struct CommandOut {
+    ros::Time stamp;
+    std::uint64_t tick;
+    double force_n, roi_m;
+  };
+  std::unique_ptr<RealtimeOutbox<CommandOut>> command_outbox_;  //!< SCHED_FIFO ~io_rt_priority
+  std::atomic<bool> command_advertised_{false};                //!< force_pub_ is set (once)
+  int io_priority_ = 0;                                        //!< ~io_rt_priority
+  bool poll_rt_ = false;                                       //!< ~rt_poll_thread
   std::unique_ptr<poi_motion::RealtimeLoop> rt_;
   std::unique_ptr<poi_motion::SpscQueue<EncoderIn>> encoder_q_;
   std::unique_ptr<poi_motion::SpscQueue<MeasurementIn>> measurement_q_;
@@ -285,16 +306,26 @@ class ControllerRos {
   std::thread rt_thread_, publisher_thread_;
   sem_t publisher_wake_;
   std::atomic<bool> publisher_quit_{false};
-  // The loop thread's own state.
+  // The loop thread's own state.  The loop runs the machine's ticks, each
+  // once and in order: its tick t is the machine's tick t (the encoder is the
+  // clock), whatever the transport did to the samples on their way.
   bool loop_started_ = false;           //!< the first encoder sample has come
-  std::uint64_t loop_k_ = 0;            //!< next controller tick
-  std::uint64_t loop_tick_offset_ = 0;  //!< the machine's tick at the loop's tick 0
-  std::uint64_t loop_last_encoder_tick_ = 0;
+  bool loop_machine_ticking_ = false;   //!< a later tick has come (the machine no longer holds its first)
+  std::uint64_t loop_first_tick_ = 0;   //!< the machine's tick of the first sample
+  std::uint64_t loop_next_tick_ = 0;    //!< the machine's tick the loop runs next
+  std::uint64_t loop_k_ = 0;            //!< ticks run (loop_next_tick_ - loop_first_tick_)
+  std::uint64_t loop_last_encoder_tick_ = 0;  //!< the newest tick run with its sample
   bool loop_have_encoder_ = false;
-  ros::Time loop_t0_;                   //!< ROS time of tick 0
-  double loop_t0_s_ = 0.0;              //!< the same [s]
+  std::uint64_t loop_rx_tick_ = 0;      //!< the newest sample received (run or late) ...
+  std::uint64_t loop_rx_period_ = 0;    //!< ... and the loop period it came in
+  std::uint64_t loop_pushed_tick_ = 0;  //!< the newest tick whose command went out
+  bool loop_pushed_ = false;
+  std::uint64_t loop_stamp_tick_ = 0;   //!< the newest tick run with its sample ...
+  double loop_stamp_s_ = 0.0;           //!< ... and its stamp [s] (ROS time)
   std::uint64_t loop_job_generation_ = 0;
   std::array<double, kStampRing> loop_encoder_stamp_s_{};  //!< stamp of the encoder sample tick k used
+  std::array<CommandOut, kStampRing> loop_commands_{};     //!< the command tick t produced, at t % kStampRing
+  int encoder_wait_ticks_ = 2;          //!< ~encoder_wait_ticks: periods a sample is waited for past its cadence
   // Requests into the loop (any thread -> the loop).
   std::atomic<std::vector<double>*> pending_job_{nullptr};
   std::atomic<std::uint64_t> pending_generation_{0};
@@ -302,9 +333,13 @@ class ControllerRos {
   std::atomic<int> reset_request_{0};   //!< 1: asked; the loop answers 2 (reset) or 3 (the fault persists)
   std::unique_ptr<poi_motion::SpscQueue<std::vector<double>*>> retired_jobs_;  //!< freed off the loop
   // Counted by the loop, read by the publisher.
-  std::atomic<std::uint64_t> periods_without_encoder_{0}, encoder_superseded_{0}, loop_ticks_{0};
+  std::atomic<std::uint64_t> periods_without_encoder_{0}, loop_ticks_{0};
+  std::atomic<std::uint64_t> ticks_overdue_{0};  //!< ticks run without their sample (waited for in vain)
+  std::atomic<std::uint64_t> encoder_late_{0};   //!< samples that came after their tick ran without them
+  std::unique_ptr<poi_motion::SpscQueue<float>> period_lateness_q_;  //!< every period's wake-up lateness [s]
   // The publisher thread's.
   std::unique_ptr<poi_motion::LatencyHistogram> lateness_;
+  std::unique_ptr<poi_motion::LatencyHistogram> encoder_age_;  //!< of each sample when the loop took it
   std::uint64_t loop_misses_ = 0;
   double loop_longest_tick_s_ = 0.0;
   double loop_previous_tick_s_ = 0.0;   //!< the loop thread's

@@ -112,6 +112,7 @@
 #include "poi_motion/rt/realtime_loop.hpp"
 #include "poi_motion/rt/spsc_queue.hpp"
 #include "poi_motion/sim/lockstep.hpp"
+#include "poi_motion_ros/realtime_io.hpp"
 
 namespace poi_motion_ros {
 
@@ -140,6 +141,10 @@ struct TableSimOptions {
                                        //!< command older than this many ticks is not applied (0 N instead)
   int rt_priority = 80;                //!< ~rt_priority: wall clock, SCHED_FIFO priority of the loop [0, 99] (0: none)
   int rt_cpu = -1;                     //!< ~rt_cpu: wall clock, the CPU to pin the loop to (-1: none)
+  int io_rt_priority = -1;             //!< ~io_rt_priority: wall clock, SCHED_FIFO priority of the command
+                                       //!< callback's thread and roscpp's poll thread (0: none; -1: five
+                                       //!< below rt_priority)
+  bool rt_poll_thread = false;         //!< ~rt_poll_thread: wall clock, roscpp's poll thread at io_rt_priority too
   bool rt_lock_memory = false;         //!< ~rt_lock_memory: wall clock, mlockall for the loop
   std::string controller_node;         //!< ~controller_node: the only node whose commands are applied
                                        //!< (e.g. /controller); empty: the first node whose command is
@@ -312,7 +317,7 @@ class TableSimRos {
   static constexpr std::uint64_t kTick0ResendTicks = 40;  //!< wall clock: tick 0 again every 5 ms until answered
   std::atomic<bool> vision_answered_{false};   //!< wall clock: a measurement came since the last tick
   std::unique_ptr<ros::CallbackQueue> command_queue_;  //!< wall clock: the commands' own queue
-  std::unique_ptr<ros::AsyncSpinner> command_spinner_;
+  std::unique_ptr<RealtimeSpinner> command_spinner_;  //!< its thread, SCHED_FIFO io_rt_priority
   // Wall-clock mode: the machine's real-time loop (stopped and joined first).
   std::unique_ptr<poi_motion::RealtimeLoop> rt_;
   std::thread rt_thread_;

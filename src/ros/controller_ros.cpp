@@ -120,11 +120,12 @@ ControllerRos::ControllerRos(ros::NodeHandle nh, ros::NodeHandle pnh, const poi_
 }
 
 ControllerRos::~ControllerRos() {
-  if (sensor_spinner_) sensor_spinner_->stop();
+  sensor_spinner_.reset();  // stopped and joined
   encoder_sub_.shutdown();
   measurement_sub_.shutdown();
   if (rt_) rt_->stop();
   if (rt_thread_.joinable()) rt_thread_.join();
+  command_outbox_.reset();  // after the loop, which pushes into it: its last commands go out first
   publisher_quit_.store(true, std::memory_order_release);
   if (publisher_thread_.joinable()) {
     sem_post(&publisher_wake_);
@@ -137,7 +138,9 @@ ControllerRos::~ControllerRos() {
 }
 
 void ControllerRos::advertise_command() {
-  if (!force_pub_) force_pub_ = nh_.advertise<poi_motion::ForceCommand>("command", 100);
+  if (force_pub_) return;
+  force_pub_ = nh_.advertise<poi_motion::ForceCommand>("command", 100);
+  command_advertised_.store(true, std::memory_order_release);  // the command thread may use it from now on
 }
 
 void ControllerRos::on_goal() {
@@ -546,7 +549,8 @@ void ControllerRos::publish_outputs(const TickSnapshot& s) {
   // No job yet (~job goal): nothing to command.  Wall-clock mode: each
   // encoder sample is answered once; a period without a new one sends no
   // command (the drive holds the last).
-  if (force_pub_ && s.command) force_pub_.publish(cmd);
+  // (Wall-clock mode: the loop's command thread publishes it, command_outbox_.)
+  if (!wall_clock_ && force_pub_ && s.command) force_pub_.publish(cmd);
   last_command_ = cmd;
 
   auto st = boost::make_shared<poi_motion::StateEstimate>();
@@ -709,11 +713,20 @@ void ControllerRos::publish_diagnostics(const TickSnapshot& s) {
     st.values.push_back(diag_kv("loop lateness samples", h.count()));
     st.values.push_back(diag_kv("deadline misses", loop_misses_));
     st.values.push_back(diag_kv("loop longest tick [us]", diag_number(loop_longest_tick_s_ * us)));
+    // The machine's samples: how old each was when a tick took it (its
+    // stamp is the machine's tick time, so this is the sensor path's latency).
+    const poi_motion::LatencyHistogram& a = *encoder_age_;
+    st.values.push_back(diag_kv("encoder age p50 [us]", diag_number(a.percentile_s(50.0) * us)));
+    st.values.push_back(diag_kv("encoder age p99 [us]", diag_number(a.percentile_s(99.0) * us)));
+    st.values.push_back(diag_kv("encoder age max [us]", diag_number(a.max_s() * us)));
     st.values.push_back(diag_kv("periods without an encoder sample", periods_without_encoder_.load()));
-    st.values.push_back(diag_kv("encoder samples superseded", encoder_superseded_.load()));
+    st.values.push_back(diag_kv("ticks run without their sample (overdue)", ticks_overdue_.load()));
+    st.values.push_back(diag_kv("encoder samples after their tick (late)", encoder_late_.load()));
+    st.values.push_back(diag_kv("lateness dropped", period_lateness_q_->dropped()));
     st.values.push_back(diag_kv("encoder queue dropped", encoder_q_->dropped()));
     st.values.push_back(diag_kv("measurement queue dropped", measurement_q_->dropped()));
     st.values.push_back(diag_kv("telemetry dropped", telemetry_q_->dropped()));
+    st.values.push_back(diag_kv("commands dropped (outbox full)", command_outbox_->dropped()));
     if (rt_->grant_known()) {
       const poi_motion::RealtimeGrant& g = rt_->grant();
       st.values.push_back(diag_kv("SCHED_FIFO", g.fifo));
@@ -721,6 +734,9 @@ void ControllerRos::publish_diagnostics(const TickSnapshot& s) {
       st.values.push_back(diag_kv("memory locked", g.memory_locked));
       if (!g.notes.empty()) st.values.push_back(diag_kv("real-time refusals", g.notes));
     }
+    const IoGrant pg = poll_thread_grant();
+    st.values.push_back(diag_kv("io threads SCHED_FIFO", io_priority_ > 0 && sensor_spinner_->grant().fifo &&
+                                                              command_outbox_->grant().fifo && (!poll_rt_ || pg.fifo)));
     if (loop_misses_ > 0 && st.level == diagnostic_msgs::DiagnosticStatus::OK) {
       st.level = diagnostic_msgs::DiagnosticStatus::WARN;
       st.message = std::to_string(loop_misses_) + " deadline misses (ticks woken more than one period late)";
@@ -752,10 +768,34 @@ void ControllerRos::start_realtime(const ros::NodeHandle& pnh) {
   telemetry_q_ = std::make_unique<poi_motion::SpscQueue<TickSnapshot>>(8192);  // ~1 s at 8 kHz
   retired_jobs_ = std::make_unique<poi_motion::SpscQueue<std::vector<double>*>>(16);
   lateness_ = std::make_unique<poi_motion::LatencyHistogram>();
+  period_lateness_q_ = std::make_unique<poi_motion::SpscQueue<float>>(65536);  // 8 s at 8 kHz
+  encoder_wait_ticks_ = optional_param(pnh, "encoder_wait_ticks", 2, "an integer", 0, 1000);
+  encoder_age_ = std::make_unique<poi_motion::LatencyHistogram>();
+  // The threads that carry the samples in and the command out run
+  // SCHED_FIFO below the loop (realtime_io.hpp says why): the sensor
+  // callbacks' and the command's, and with ~rt_poll_thread roscpp's poll
+  // thread (off by default: it also writes every telemetry message of the
+  // process to other processes, at 8 kHz a CPU's worth in node mode).  The
+  // telemetry's publisher thread keeps normal scheduling.
+  io_priority_ = optional_param(pnh, "io_rt_priority", default_io_priority(ro.priority), "an integer", 0, 99);
+  poll_rt_ = optional_param(pnh, "rt_poll_thread", false, "a bool");
+  if (poll_rt_) raise_poll_thread_priority(io_priority_);
+  command_outbox_ = std::make_unique<RealtimeOutbox<CommandOut>>(
+      1024, io_priority_, "poi_ctl_cmd", [this](const CommandOut& c) {
+        guard_callback("controller", "command publisher", &callback_errors_, [&] {
+          if (!command_advertised_.load(std::memory_order_acquire)) return;  // no job yet (~job goal)
+          auto cmd = boost::make_shared<poi_motion::ForceCommand>();
+          cmd->header.stamp = c.stamp;
+          cmd->header.frame_id = "table";
+          cmd->tick = c.tick;
+          cmd->force_n = c.force_n;
+          cmd->camera_roi_m = c.roi_m;
+          force_pub_.publish(cmd);
+        });
+      });
   sem_init(&publisher_wake_, 0, 0);
   publisher_thread_ = std::thread([this] { publisher_main(); });
-  sensor_spinner_ = std::make_unique<ros::AsyncSpinner>(1, sensor_queue_.get());
-  sensor_spinner_->start();
+  sensor_spinner_ = std::make_unique<RealtimeSpinner>(sensor_queue_.get(), io_priority_, "poi_ctl_sensors");
   rt_thread_ = std::thread([this] {
     const poi_motion::RealtimeGrant g = rt_->run(&ControllerRos::loop_step, this);
     (void)g;  // reported in /diagnostics from rt_->grant() while it runs
@@ -772,60 +812,125 @@ void ControllerRos::start_realtime(const ros::NodeHandle& pnh) {
                g.notes.c_str());
     }
   }
+  const IoGrant sg = sensor_spinner_->grant(), cg = command_outbox_->grant();
+  if (io_priority_ > 0 && (!sg.fifo || !cg.fifo)) {
+    ROS_WARN("controller: sensor and command threads at normal scheduling (SCHED_FIFO %d refused): %s %s",
+             io_priority_, sg.notes.c_str(), cg.notes.c_str());
+  } else if (io_priority_ > 0) {
+    ROS_INFO("controller: sensor and command threads%s at SCHED_FIFO %d", poll_rt_ ? " and roscpp's poll thread" : "",
+             io_priority_);
+  }
 }
 
-bool ControllerRos::loop_step(void* self, std::uint64_t, double lateness_s) {
-  return static_cast<ControllerRos*>(self)->loop_tick(lateness_s);
+bool ControllerRos::loop_step(void* self, std::uint64_t n, double lateness_s) {
+  return static_cast<ControllerRos*>(self)->loop_tick(n, lateness_s);
 }
 
 // One deadline of the loop thread.  Real-time safe: queues, atomics and the
 // core tick only.
-bool ControllerRos::loop_tick(double lateness_s) {
+//
+// The loop runs the machine's ticks, each once and in order, so its tick t
+// is the machine's tick t however the samples travelled: every sample that
+// came since the last period is run in order (a gap in the ticks is run
+// without samples first); a period that brings none waits for the next
+// sample until it is ~encoder_wait_ticks periods overdue by the cadence of
+// the samples before it, then runs that tick without it (the estimator
+// predicts; one tick per period).  A sample that comes after its tick ran is
+// late, counted, and answered with the command that tick produced.  Each
+// period sends one command, that of its newest tick.
+bool ControllerRos::loop_tick(std::uint64_t period, double lateness_s) {
   const auto t_start = std::chrono::steady_clock::now();
-  // On time, the newest encoder sample (the least latency; older ones are
-  // superseded, counted).  Catching up after a late tick (the loop runs the
-  // deadlines it missed at once), one sample per period in order, so the
-  // samples that came while the loop was held are each used once, not
-  // skipped to leave the catch-up periods without one; beyond the
-  // supervisor's window of them queued the oldest are superseded.
-  EncoderIn in{}, e{};
-  bool have = false;
-  // The machine's first sample starts the loop, so the job's ticks are the
-  // machine's from its tick 0 (the dies end when the machine's do).
-  const bool catching_up = lateness_s > h_encoder_s_ || !loop_started_;
-  const std::size_t backlog =
-      catching_up ? static_cast<std::size_t>(ctl_.params().supervisor.max_encoder_gap_ticks) : 0;
-  bool repeat = false;
-  while (encoder_q_->pop(e)) {
-    if (loop_have_encoder_ && !have && e.tick == loop_last_encoder_tick_) {
-      // The latest sample again (a machine that did not get our answer sends
-      // it once more, as the simulator does with tick 0): answered again.
-      repeat = true;
-      encoder_repeats_.fetch_add(1, std::memory_order_relaxed);
+  period_lateness_q_->push(static_cast<float>(lateness_s));  // full: counted
+  const std::uint64_t jump_window = static_cast<std::uint64_t>(ctl_.params().supervisor.max_encoder_gap_ticks);
+  constexpr int kMaxTicksPerPeriod = 256;  // a catch-up is spread over periods beyond this
+  int ran = 0;
+  bool answer = false;
+  std::uint64_t answer_tick = 0;
+  EncoderIn e{};
+  while (ran < kMaxTicksPerPeriod && encoder_q_->pop(e)) {
+    if (!loop_started_) {
+      // The machine's first sample starts the loop: its ticks from here on.
+      loop_started_ = true;
+      loop_first_tick_ = loop_next_tick_ = loop_rx_tick_ = e.tick;
+      loop_rx_period_ = period;
+      loop_stamp_tick_ = e.tick;
+      loop_stamp_s_ = e.stamp_s;  // ROS time (checked at the callback)
+    }
+    const bool beyond_window = e.tick > loop_next_tick_ && e.tick - loop_next_tick_ > jump_window;
+    if (!beyond_window && e.tick > loop_rx_tick_) {
+      loop_rx_tick_ = e.tick;
+      loop_rx_period_ = period;
+    }
+    if (e.tick < loop_next_tick_) {
+      if (loop_have_encoder_ && e.tick == loop_last_encoder_tick_ && e.tick + 1 == loop_next_tick_) {
+        // The latest sample again (a machine that did not get our answer
+        // sends it once more, as the simulator does with its first tick):
+        // the same answer again.
+        if (e.tick == loop_rx_tick_) loop_rx_period_ = period;  // the machine is still there
+        encoder_repeats_.fetch_add(1, std::memory_order_relaxed);
+        answer = true;
+        answer_tick = e.tick;
+        loop_pushed_ = false;  // sent again even though it went out before
+      } else if (e.tick + kStampRing > loop_next_tick_ && e.tick > loop_last_encoder_tick_ &&
+                 (!loop_pushed_ || e.tick > loop_pushed_tick_)) {
+        // Its tick ran without it: answered with what that tick produced.
+        encoder_late_.fetch_add(1, std::memory_order_relaxed);
+        answer = true;
+        answer_tick = std::max(answer_tick, e.tick);
+      } else {
+        encoder_stale_.fetch_add(1, std::memory_order_relaxed);
+      }
       continue;
     }
-    if ((loop_have_encoder_ || have) && e.tick <= (have ? in.tick : loop_last_encoder_tick_)) {
-      encoder_stale_.fetch_add(1, std::memory_order_relaxed);
+    if (beyond_window) {
+      // A jump past the supervisor's window of missing samples: never looped
+      // over (a forged tick of 2^63 must not run the loop for ever); refused
+      // and counted.  A machine that really jumped sends no more samples the
+      // loop can run: its ticks are then overdue, and the supervisor faults.
+      encoder_jumps_.fetch_add(1, std::memory_order_relaxed);
       continue;
     }
-    if (have) encoder_superseded_.fetch_add(1, std::memory_order_relaxed);
-    in = e;
-    have = true;
-    if (encoder_q_->size() <= backlog) break;  // the rest for the next periods
+    while (loop_next_tick_ < e.tick) {  // a gap: its ticks without samples
+      ticks_overdue_.fetch_add(1, std::memory_order_relaxed);
+      loop_run_tick(false, e);
+      ++ran;
+    }
+    loop_run_tick(true, e);
+    ++ran;
+    if (e.tick > loop_first_tick_) loop_machine_ticking_ = true;
+    answer = true;
+    answer_tick = e.tick;
   }
-  if (!loop_started_) {
-    if (!have) return true;  // idle until the machine's first sample
-    loop_started_ = true;
-    loop_tick_offset_ = in.tick;  // the machine's tick of the loop's tick 0: published ticks are on its clock
-    // ROS time, which is the wall clock in this mode (no /clock): read from
-    // the system clock (a vDSO call, no lock).
-    const auto since_epoch = std::chrono::system_clock::now().time_since_epoch();
-    const std::int64_t ns = std::chrono::duration_cast<std::chrono::nanoseconds>(since_epoch).count();
-    loop_t0_ = ros::Time(static_cast<std::uint32_t>(ns / 1000000000), static_cast<std::uint32_t>(ns % 1000000000));
-    loop_t0_s_ = loop_t0_.toSec();
+  if (!loop_started_) return true;  // idle until the machine's first sample
+  if (ran == 0) {
+    periods_without_encoder_.fetch_add(1, std::memory_order_relaxed);
+    // The next sample, overdue by the cadence of those before it: its tick
+    // runs without it.  Not before the machine ticks (it holds its first
+    // tick until it has our answer), nor once the job is done.
+    const std::uint64_t expected = loop_rx_tick_ + (period - loop_rx_period_);
+    if (loop_machine_ticking_ && !ctl_.job_done() &&
+        expected >= loop_next_tick_ + static_cast<std::uint64_t>(encoder_wait_ticks_)) {
+      ticks_overdue_.fetch_add(1, std::memory_order_relaxed);
+      loop_run_tick(false, e);
+    }
   }
-  if (!have && ctl_.job_done()) return true;  // the machine has stopped: nothing to control
-  // Requests from the other threads.
+  if (answer && (!loop_pushed_ || answer_tick > loop_pushed_tick_)) {
+    const CommandOut& c = loop_commands_[answer_tick % kStampRing];
+    if (c.tick == answer_tick) {
+      command_outbox_->push(c);  // full: counted
+      loop_pushed_ = true;
+      loop_pushed_tick_ = answer_tick;
+    }
+  }
+  loop_previous_tick_s_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  sem_post(&publisher_wake_);
+  return true;
+}
+
+void ControllerRos::loop_run_tick(bool have, const EncoderIn& in) {
+  const std::uint64_t t = loop_next_tick_++;
+  const std::uint64_t k = loop_k_++;
+  // Requests from the other threads, taken at a tick.
   if (std::vector<double>* job = pending_job_.exchange(nullptr, std::memory_order_acq_rel)) {
     ctl_.start_job(*job);  // checked by the goal callback; within reserve_job: no allocation
     loop_job_generation_ = pending_generation_.load(std::memory_order_acquire);
@@ -835,24 +940,29 @@ bool ControllerRos::loop_tick(double lateness_s) {
   if (reset_request_.load(std::memory_order_acquire) == 1) {
     reset_request_.store(ctl_.reset_fault() ? 2 : 3, std::memory_order_release);
   }
-  const std::uint64_t k = loop_k_++;
-  const ros::Time stamp = loop_t0_ + ros::Duration(static_cast<double>(k) * h_encoder_s_);
+  // The machine's time of tick t: its sample's stamp, or without one that of
+  // the latest sample advanced by the ticks since.
+  if (have) {
+    loop_stamp_tick_ = t;
+    loop_stamp_s_ = in.stamp_s;
+  }
+  const double stamp_s = loop_stamp_s_ + static_cast<double>(t - loop_stamp_tick_) * h_encoder_s_;
+  const ros::Time stamp(std::max(0.0, stamp_s));
   double z = kNaN;
   if (have) {
     z = in.position_m;
-    loop_last_encoder_tick_ = in.tick;
+    loop_last_encoder_tick_ = t;
     loop_have_encoder_ = true;
     loop_encoder_stamp_s_[k % kStampRing] = in.stamp_s;
   } else {
-    periods_without_encoder_.fetch_add(1, std::memory_order_relaxed);
     loop_encoder_stamp_s_[k % kStampRing] = kNaN;
   }
-  // The measurements, each at the control period whose encoder sample was
-  // taken nearest its capture (the machine's clock, not the arrival).
+  // The measurements, each at the tick whose encoder sample was taken
+  // nearest its capture (the machine's clock, not the arrival).
   MeasurementIn m{};
   while (measurement_q_->pop(m)) {
     std::int64_t best = -1;
-    double best_d = 1.5 * h_encoder_s_;  // within a period and a half, or else by the loop's own clock
+    double best_d = 1.5 * h_encoder_s_;  // within a period and a half
     const std::uint64_t back = std::min<std::uint64_t>(k + 1, kStampRing);
     for (std::uint64_t j = 0; j < back; ++j) {
       const double d = std::fabs(loop_encoder_stamp_s_[(k - j) % kStampRing] - m.stamp_s);
@@ -861,22 +971,26 @@ bool ControllerRos::loop_tick(double lateness_s) {
         best = static_cast<std::int64_t>(k - j);
       }
     }
-    const double capture_s = best >= 0 ? static_cast<double>(best) * h_encoder_s_ : m.stamp_s - loop_t0_s_;
+    // (Else by the latest sample's stamp: the machine's clock runs at h per tick.)
+    const double capture_s = best >= 0 ? static_cast<double>(best) * h_encoder_s_
+                                       : static_cast<double>(loop_stamp_tick_ - loop_first_tick_) * h_encoder_s_ +
+                                             (m.stamp_s - loop_stamp_s_);
     ctl_.push_measurement(capture_s, m.position_m);
   }
-  const double u = ctl_.tick(z, k);
-  TickSnapshot snap = snapshot(k + loop_tick_offset_, u, stamp, stamp);
-  snap.encoder_tick = loop_last_encoder_tick_;
+  const double u = ctl_.tick(z, t);
+  TickSnapshot snap = snapshot(t, u, stamp, stamp);
+  snap.encoder_tick = t;
   snap.outputs = loop_have_encoder_;  // the state estimate, every tick once the machine is there
-  snap.command = have || repeat;      // a command answers a new sample (or the latest again)
-  snap.lateness_s = lateness_s;
+  snap.command = false;               // the command goes out through command_outbox_
   snap.job_generation = loop_job_generation_;
   snap.previous_tick_s = loop_previous_tick_s_;
+  if (have) {
+    const auto now = std::chrono::system_clock::now().time_since_epoch();  // ROS time here (a vDSO call)
+    snap.encoder_age_s = std::chrono::duration<double>(now).count() - in.stamp_s;
+  }
+  loop_commands_[t % kStampRing] = CommandOut{stamp, t, snap.force_n, snap.roi_m};
   telemetry_q_->push(snap);  // full: counted
-  loop_previous_tick_s_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   loop_ticks_.fetch_add(1, std::memory_order_relaxed);
-  sem_post(&publisher_wake_);
-  return true;
 }
 
 void ControllerRos::publisher_main() {
@@ -887,10 +1001,14 @@ void ControllerRos::publisher_main() {
     if (publisher_quit_.load(std::memory_order_acquire)) return;
     std::vector<double>* job = nullptr;
     while (retired_jobs_->pop(job)) delete job;
+    float late = 0.0f;
+    while (period_lateness_q_->pop(late)) {
+      lateness_->add(late);
+      if (late > h_encoder_s_) ++loop_misses_;
+    }
     while (telemetry_q_->pop(s)) {
       guard_callback("controller", "publisher", &callback_errors_, [&] {
-        lateness_->add(s.lateness_s);
-        if (s.lateness_s > h_encoder_s_) ++loop_misses_;
+        if (s.encoder_age_s >= 0.0) encoder_age_->add(s.encoder_age_s);
         loop_longest_tick_s_ = std::max(loop_longest_tick_s_, s.previous_tick_s);
         publish_tick(s);
       });

@@ -100,6 +100,8 @@ TableSimOptions TableSimRos::read_options(const ros::NodeHandle& pnh) {
   o.controller_node = optional_param<std::string>(pnh, "controller_node", o.controller_node, "a node name");
   o.rt_priority = optional_param(pnh, "rt_priority", o.rt_priority, "an integer", 0, 99);
   o.rt_cpu = optional_param(pnh, "rt_cpu", o.rt_cpu, "an integer", -1, 1023);
+  o.io_rt_priority = optional_param(pnh, "io_rt_priority", default_io_priority(o.rt_priority), "an integer", 0, 99);
+  o.rt_poll_thread = optional_param(pnh, "rt_poll_thread", o.rt_poll_thread, "a bool");
   o.rt_lock_memory = optional_param(pnh, "rt_lock_memory", o.rt_lock_memory, "a bool");
   o.validate(pnh.getNamespace() + "/");
   return o;
@@ -179,8 +181,16 @@ TableSimRos::TableSimRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh
   command_sub_ = cnh.subscribe("command", kQueue, &TableSimRos::on_command, this, hints);
   if (!opt_.lockstep) {
     command_q_ = std::make_unique<poi_motion::SpscQueue<CommandIn>>(1024);
-    command_spinner_ = std::make_unique<ros::AsyncSpinner>(1, command_queue_.get());
-    command_spinner_->start();
+    // The commands' path runs SCHED_FIFO below the loop (realtime_io.hpp):
+    // their callback thread, and with ~rt_poll_thread roscpp's poll thread,
+    // which reads the socket (and writes every message of the process to
+    // other processes: off by default).
+    if (opt_.rt_poll_thread) raise_poll_thread_priority(opt_.io_rt_priority);
+    command_spinner_ = std::make_unique<RealtimeSpinner>(command_queue_.get(), opt_.io_rt_priority, "poi_sim_cmds");
+    const IoGrant g = command_spinner_->grant();
+    if (opt_.io_rt_priority > 0 && !g.fifo) {
+      ROS_WARN("table_sim: the command thread at normal scheduling: %s", g.notes.c_str());
+    }
   }
   ack_sub_ = nh_.subscribe("vision/ack", kQueue, &TableSimRos::on_ack, this, hints);
   if (opt_.wait_for_evaluator) {
@@ -216,7 +226,7 @@ TableSimRos::~TableSimRos() {
   if (rt_) rt_->stop();
   if (rt_thread_.joinable()) rt_thread_.join();
   // Removes the callbacks (waiting for one in progress) before the state goes.
-  if (command_spinner_) command_spinner_->stop();
+  command_spinner_.reset();  // stopped and joined
   command_sub_.shutdown();
   ack_sub_.shutdown();
   recorder_ready_sub_.shutdown();
@@ -332,6 +342,10 @@ bool TableSimRos::on_wall_tick(void* self, std::uint64_t n, double lateness_s) {
         c.camera_roi_m = in.camera_roi_m;
         t.handle_command(c);
         t.controller_answered_ = true;
+        // The machine ticks from now on: tick k is stamped when it runs (the
+        // hold is not in the stamps of the ticks after it; tick 0's sample
+        // keeps the time it was taken).
+        t.start_ros_ = ros::Time::now();
         ROS_INFO("table_sim: the controller answered tick 0 (sent %llu times); ticking",
                  static_cast<unsigned long long>(t.tick0_sent_));
       }

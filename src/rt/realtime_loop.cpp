@@ -95,6 +95,23 @@ __attribute__((noinline)) void prefault_stack() {
 
 }  // namespace
 
+bool set_current_thread_fifo(int priority, std::string* notes) {
+  if (priority <= 0) return false;
+  sched_param sp{};
+  sp.sched_priority = priority;
+  const int err = pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp);
+  if (err != 0) {
+    note(notes, "SCHED_FIFO " + std::to_string(priority) + " refused (best effort instead)", err);
+    return false;
+  }
+  int policy = 0;
+  sched_param got{};
+  const bool fifo =
+      pthread_getschedparam(pthread_self(), &policy, &got) == 0 && policy == SCHED_FIFO && got.sched_priority == priority;
+  if (!fifo) note(notes, "SCHED_FIFO accepted but not in effect", EINVAL);
+  return fifo;
+}
+
 RealtimeLoop::RealtimeLoop(const RealtimeOptions& options) : opt_(options) { opt_.validate(); }
 
 RealtimeGrant RealtimeLoop::run(Step step, void* context) {
@@ -120,20 +137,7 @@ RealtimeGrant RealtimeLoop::run(Step step, void* context) {
 void RealtimeLoop::body(Step step, void* context, RealtimeGrant* grant) {
   pthread_setname_np(pthread_self(), opt_.thread_name.c_str());  // validated: at most 15 characters
   // Scheduling first, on this thread, before the first deadline.
-  if (opt_.priority > 0) {
-    sched_param sp{};
-    sp.sched_priority = opt_.priority;
-    const int err = pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp);
-    if (err == 0) {
-      int policy = 0;
-      sched_param got{};
-      grant->fifo = pthread_getschedparam(pthread_self(), &policy, &got) == 0 && policy == SCHED_FIFO &&
-                    got.sched_priority == opt_.priority;
-      if (!grant->fifo) note(&grant->notes, "SCHED_FIFO accepted but not in effect", EINVAL);
-    } else {
-      note(&grant->notes, "SCHED_FIFO " + std::to_string(opt_.priority) + " refused (best effort instead)", err);
-    }
-  }
+  grant->fifo = set_current_thread_fifo(opt_.priority, &grant->notes);
   if (opt_.cpu >= 0) {
     cpu_set_t set;
     CPU_ZERO(&set);

@@ -64,6 +64,13 @@ class LatencyHistogram {
   double max_s_ = 0.0;
 };
 
+//! Not real-time safe.  Puts the calling thread under SCHED_FIFO at
+//! `priority` (1..99) and returns whether that is in effect; when it is not,
+//! appends one sentence saying why (the errno text) to *notes.  priority 0:
+//! the thread keeps its scheduling, false.  For the threads that feed a loop
+//! and carry its output (a sensor callback thread, a command publisher).
+bool set_current_thread_fifo(int priority, std::string* notes);
+
 class RealtimeLoop {
  public:
   //! Called once per tick on the loop thread: k counts from 0, lateness_s is
