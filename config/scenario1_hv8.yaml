@@ -21,9 +21,11 @@ sensors:
   tau_vision_jitter_ms: 0     # extra delay, uniform in [0, jitter], per frame
   sigma_encoder_nm: 5         # seed's encoder noise
   encoder_resolution_nm: 0    # quantisation step; 0 = none
-  sigma_vision_um: 3.5        # seed's vision noise, independent per frame
+  # sigma_vision_um: 3.5      # the seed's vision noise, independent per frame (the default; on the
+                              # full machine it is added to the image only when given here)
   frame_drop_probability: 0
-  outlier_probability: 0      # synthetic: the localiser reports a neighbouring die (+-pitch)
+  outlier_probability: 0      # the localiser reports a neighbouring die (+-pitch; full machine: the
+                              # camera's window lands a pitch off)
   accelerometer_noise_ug_per_sqrt_hz: 20   # accelerometer at the POI (recorded)
 
 disturbances:

@@ -43,7 +43,8 @@ The table's columns, one row per (point, die):
   die, n_dies, offset_um                        the die, the point's dies, its offset Delta_i
   h_vision_ms, tau_vision_ms, fusion, bias      as poi_run ran them
   vision_sigma_um, frames_fused, floor_sigma_um the filter's vision sigma (synthetic:
-                                                sensors.sigma_vision_um; full: localizer.sigma_um),
+                                                sensors.sigma_vision_um; full: localizer.sigma_um
+                                                and a given sensors.sigma_vision_um in quadrature),
                                                 frames fused for this die (single run at seed),
                                                 sigma / sqrt(frames)
   sse_{mean,median,p95,std}_um, mae_..._um, st_{mean,median,p95,std}_ms, st_never_share
@@ -491,11 +492,14 @@ def _cell(v):
 
 
 def vision_sigma(scenario, machine):
-    """The filter's vision noise sigma [um]: sensors.sigma_vision_um on the synthetic machine,
-    localizer.sigma_um (its R_v) on the full one; poi_run's defaults when absent."""
+    """The filter's vision noise sigma [um]: sensors.sigma_vision_um on the synthetic machine;
+    on the full one localizer.sigma_um, with sensors.sigma_vision_um (added to the image when
+    the file gives it) in quadrature; poi_run's defaults when absent."""
+    sensors = scenario.get("sensors") or {}
     if machine == "full":
-        return (scenario.get("localizer") or {}).get("sigma_um", 0.05)
-    return (scenario.get("sensors") or {}).get("sigma_vision_um", 3.5)
+        loc = (scenario.get("localizer") or {}).get("sigma_um", 0.05)
+        return math.hypot(loc, sensors["sigma_vision_um"]) if "sigma_vision_um" in sensors else loc
+    return sensors.get("sigma_vision_um", 3.5)
 
 
 def rows_for(sweep, point, out):

@@ -16,6 +16,7 @@
 #include "poi_motion/experiment/simulated_machine.hpp"
 #include "poi_motion/sim/camera_errors.hpp"
 #include "poi_motion/validation.hpp"
+#include "poi_motion/vision/die_localizer.hpp"
 
 using namespace poi_motion;
 
@@ -264,6 +265,73 @@ TEST(CameraErrors, TheMachineAddsThemToWhatItMeasures) {
   const RunResult ra = run_closed_loop(a, o), rb = run_closed_loop(b, o);
   ASSERT_EQ(ra.dies.size(), rb.dies.size());
   for (std::size_t i = 0; i < ra.dies.size(); ++i) EXPECT_EQ(ra.dies[i].sse_m, rb.dies[i].sse_m);
+}
+
+namespace {
+
+//! The full machine at rest, die 4 (of 8) under the camera: every frame
+//! rendered and localised; the errors against the true die position [m].
+std::vector<double> full_machine_errors(const std::string& sensors) {
+  Scenario sc = parse_scenario("simulation: {machine: full}\ndies: {offsets_um: [20, 15, 10, 5, 0, 5, 10, 15]}\n" +
+                               sensors);
+  SimulatedMachine m(sc, 7);
+  DieLocalizer loc(sc.localizer);
+  cv::Mat frame;
+  std::vector<double> err;
+  for (std::int64_t k = 0; k < sc.total_ticks(); ++k) {
+    m.begin_tick(k);
+    const Capture c = m.capture(-3.0 * sc.pitch_m, frame);
+    if (c.captured) {
+      EXPECT_EQ(c.die, 3);
+      const DieMeasurement dm = loc.locate(frame);
+      const double truth = m.die_position_m(c.die, m.time_s());
+      err.push_back(dm.status == DieStatus::kFound ? c.roi_center_m + dm.x_m - truth : std::nan(""));
+    }
+    m.encoder();
+    m.apply_force(0.0);
+  }
+  return err;
+}
+
+}  // namespace
+
+// sensors.sigma_vision_um and sensors.outlier_probability on the full machine
+// (issue 14: never silently ignored): the scene shifts by the noise, and by a
+// pitch for an outlier, so the localiser measures it; without the key the
+// frames carry only their own noise, and the filter's R_v follows.
+TEST(CameraErrors, SigmaVisionAndOutliersActOnTheFullMachine) {
+  const std::vector<double> plain = full_machine_errors("");
+  ASSERT_EQ(plain.size(), 400u);
+  for (double e : plain) ASSERT_TRUE(std::isfinite(e));
+  EXPECT_LT(sample_std(plain), 0.2e-6);  // the rendered frame's own noise (~0.04 um)
+  EXPECT_FALSE(parse_scenario("simulation: {machine: full}\ndies: {offsets_um: [0]}\n").sigma_vision_given);
+
+  const std::vector<double> noisy = full_machine_errors("sensors: {sigma_vision_um: 2.0, outlier_probability: 0.2}\n");
+  ASSERT_EQ(noisy.size(), 400u);
+  std::vector<double> inliers;
+  int outliers = 0;
+  const double pitch = 220e-6;
+  for (double e : noisy) {
+    ASSERT_TRUE(std::isfinite(e));
+    if (std::fabs(e) > pitch / 2.0) {
+      ++outliers;
+      EXPECT_NEAR(std::fabs(e), pitch, 10e-6);  // the neighbouring die, a pitch away (and 5 um of offsets)
+    } else {
+      inliers.push_back(e);
+    }
+  }
+  std::printf("full machine at rest: plain sigma %.3f um; sigma_vision 2 um, outliers 0.2: inlier sigma %.3f um, "
+              "%d of %zu frames a pitch off\n", 1e6 * sample_std(plain), 1e6 * sample_std(inliers), outliers, noisy.size());
+  // 400 frames at p = 0.2: 80 +- 8 expected (4 sigma: 48 to 112).
+  EXPECT_GT(outliers, 48);
+  EXPECT_LT(outliers, 112);
+  // The white noise: sigma 2 um (+-15 %: the standard error on ~320 frames is 4 %).
+  EXPECT_NEAR(sample_std(inliers), 2.0e-6, 0.3e-6);
+  const Scenario sc = parse_scenario("simulation: {machine: full}\ndies: {offsets_um: [0]}\n"
+                                     "sensors: {sigma_vision_um: 2.0}\n");
+  EXPECT_NEAR(sc.estimator.sigma_vision_m, std::hypot(sc.localizer_sigma_m, 2.0e-6), 1e-15);
+  EXPECT_NEAR(parse_scenario("simulation: {machine: full}\ndies: {offsets_um: [0]}\n").estimator.sigma_vision_m,
+              0.05e-6, 1e-15);
 }
 
 TEST(CameraErrors, ScenarioKeysNameTheirUnitsAndAreChecked) {

@@ -72,6 +72,7 @@ class BagRecorderRos {
   std::string summary_topic_;          //!< resolved trial_summary
 
   std::vector<ros::Subscriber> subs_;
+  ros::Subscriber evaluation_done_sub_;  //!< sim/evaluation_done: the run is over (also when it ended early)
   ros::Publisher ready_pub_;
   ros::Publisher closed_pub_;
   ros::WallTimer poll_timer_;

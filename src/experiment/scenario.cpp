@@ -25,7 +25,8 @@ Machine parse_machine(const std::string& s, const std::string& field) {
 
 void Scenario::set_machine(Machine m) {
   machine = m;
-  estimator.sigma_vision_m = m == Machine::kFull ? localizer_sigma_m : sigma_vision_m;
+  estimator.sigma_vision_m = m == Machine::kFull ? std::hypot(localizer_sigma_m, full_machine_vision_noise_m())
+                                                : sigma_vision_m;
 }
 
 int Scenario::ticks_per_iteration() const {
@@ -153,6 +154,7 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
     sc.tau_vision_jitter_s = jitter_ms * 1e-3;
     sc.sigma_encoder_m = sen.number("sigma_encoder_nm", 5e-9, 1e-9, 1e-3, 1e6);
     sc.encoder_resolution_m = sen.number("encoder_resolution_nm", 0.0, 1e-9, 0.0, 1e6);
+    sc.sigma_vision_given = sen.has("sigma_vision_um");
     sc.sigma_vision_m = sen.number("sigma_vision_um", 3.5e-6, 1e-6, 1e-6, 1e4);
     sc.frame_drop_probability = sen.number("frame_drop_probability", 0.0, 1.0, 0.0, 1.0);
     sc.outlier_probability = sen.number("outlier_probability", 0.0, 1.0, 0.0, 1.0);

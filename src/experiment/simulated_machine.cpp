@@ -120,15 +120,23 @@ Capture SimulatedMachine::capture_scene(double roi_request_m) {
   // The ROI (a whole-pixel window of the sensor) is placed where the
   // controller asked (its estimate of the die it is placing), so the die
   // nearest its centre is the die under the camera and its neighbours sit
-  // 63 px to either side.
+  // 63 px to either side.  sensors.outlier_probability on the full machine:
+  // the window lands a pitch off, so the localiser reports the neighbouring
+  // die (its true place, a pitch from the die's).  sensors.sigma_vision_um,
+  // when the file gives it: the whole scene shifts by the noise, and the
+  // localiser measures the shifted die.  (The draws above are the synthetic
+  // machine's: the same streams on both machines.)
   const double p = sc_.camera.pixel_m;
-  c.roi_center_m = p * std::round(roi_request_m / p);
+  const double window_m = u_out < sc_.outlier_probability ? (u_sign < 0.5 ? -1.0 : 1.0) * sc_.pitch_m : 0.0;
+  c.roi_center_m = p * std::round((roi_request_m + window_m) / p);
   const double half_blur = 0.5 * sc_.camera.exposure_s * poi_velocity_m_per_s();
   const int n_dies = static_cast<int>(sc_.offsets_m.size());
+  const double shift = sc_.sigma_vision_given ? noise : 0.0;
   scene_.clear();
-  for (int j = std::max(0, seen - 3); j <= std::min(n_dies - 1, seen + 3); ++j) {
+  const int near = window_m != 0.0 ? (window_m < 0.0 ? seen + 1 : seen - 1) : seen;  // the die at the window's centre
+  for (int j = std::max(0, near - 3); j <= std::min(n_dies - 1, near + 3); ++j) {
     const double world_j = die_position_m(j, t);
-    const double xj = world_j + camera_errors_.die_error_m(j, world_j) - c.roi_center_m;
+    const double xj = world_j + camera_errors_.die_error_m(j, world_j) + shift - c.roi_center_m;
     scene_.push_back({xj - half_blur, xj + half_blur, 0.0});
   }
   c.frame_seed = camera_->draw_frame_seed(rng_vis_);  // the draws render(scene_, rng_vis_, frame) takes

@@ -58,6 +58,19 @@ BagRecorderRos::BagRecorderRos(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh
   closed_pub_ = nh_.advertise<std_msgs::UInt64>("recorder/closed", 1, /*latch=*/true);
   diagnostics_pub_ = nh_.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
   const ros::TransportHints hints = ros::TransportHints().tcpNoDelay();
+  // The evaluator's word that the run is over: after the job's last die, but
+  // also when the run ended before it (a supervisor fault held the job, a
+  // cancelled goal, a diverged unsupervised test run), when no summary says
+  // last and the bag would otherwise stay open.
+  evaluation_done_sub_ = nh_.subscribe<std_msgs::UInt64>(
+      "sim/evaluation_done", 1,
+      [this](const std_msgs::UInt64::ConstPtr&) {
+        guard_callback("recorder", "evaluation_done", &callback_errors_, [&] {
+          std::lock_guard<std::mutex> lock(mutex_);
+          run_over_ = true;
+        });
+      },
+      ros::VoidConstPtr(), hints);
   for (const std::string& t : topics_) {
     counts_[t] = 0;
     boost::function<void(const ros::MessageEvent<topic_tools::ShapeShifter const>&)> cb =

@@ -165,9 +165,16 @@ void EvaluatorRos::score_ready(bool force) {
       z_hat[static_cast<std::size_t>(k - d.first)] = e != z_hat_.end() ? e->second : std::nan("");
     }
     if (!truth_complete) return;
-    // Late estimates are waited for until one iteration after the die's end
-    // (or the grace after the run): then the die is scored without them.
-    const bool given_up = force || (!truth_.empty() && truth_.rbegin()->first >= end + d.ticks);
+    // Late estimates are waited for until a later one has come (they travel
+    // in order on one connection: the missing ones will not come), or ten
+    // iterations of truth after the die's end (the controller stopped
+    // publishing), or the grace after the run: then the die is scored
+    // without them.  (One iteration of truth was too short: under load the
+    // estimates' connection lagged the truth's by more, and dies that had
+    // every estimate on its way were scored NaN.)
+    const bool later_estimate = !z_hat_.empty() && z_hat_.rbegin()->first >= end;
+    const bool truth_far_ahead = !truth_.empty() && truth_.rbegin()->first >= end + 10 * d.ticks;
+    const bool given_up = force || later_estimate || truth_far_ahead;
     if (!estimates_complete && !given_up) return;
     if (!estimates_complete) {
       ROS_WARN("evaluator: die %u scored without some of its estimates (they never arrived): MAE is NaN",

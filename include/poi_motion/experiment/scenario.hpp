@@ -62,9 +62,17 @@ struct Scenario {
   double tau_vision_jitter_s = 0.0;      //!< extra delay, uniform in [0, jitter] per frame
   double sigma_encoder_m = 5e-9;
   double encoder_resolution_m = 0.0;     //!< quantisation step, 0 = none
+  //! The synthetic machine's vision noise, independent per frame.  The full
+  //! machine's frames carry their own (the rendered image, camera_errors):
+  //! there it is added (the scene shifted by it) only when the file gives
+  //! sensors.sigma_vision_um (sigma_vision_given).
   double sigma_vision_m = 3.5e-6;
+  bool sigma_vision_given = false;       //!< sensors.sigma_vision_um is in the file
   double frame_drop_probability = 0.0;
-  double outlier_probability = 0.0;      //!< localiser reports a neighbouring die
+  //! The localiser reports a neighbouring die (+-pitch): the synthetic
+  //! measurement is off by a pitch; the full machine's scene is shifted by
+  //! one, so the localiser really sees the neighbour where the die should be.
+  double outlier_probability = 0.0;
   std::vector<SlipEvent> slips;
   double drift_m_per_s = 0.0;            //!< every die's offset drifts at this rate (full and synthetic)
   double vibration_amplitude_m = 0.0;    //!< vibration of the point of interest, amplitude [m]
@@ -77,6 +85,9 @@ struct Scenario {
   CameraErrorParams camera_errors;       //!< the camera's error from its physical causes (both machines; ideal by default)
   LocalizerParams localizer;             //!< full machine: the die localiser
   double localizer_sigma_m = 0.05e-6;    //!< full machine: the localiser's accuracy (bench_vision: 0.043 um), the filter's R_v
+                                         //!< (with sensors.sigma_vision_um given: sqrt(localizer^2 + sigma_vision^2))
+  //! The full machine's added white vision noise [m]: sigma_vision_m when given, else 0.
+  double full_machine_vision_noise_m() const { return sigma_vision_given ? sigma_vision_m : 0.0; }
 
   MassDamperParams plant;                //!< the true plant (and the filter's model)
   double force_noise_n = 0.02;           //!< process force noise on the true plant [N]
