@@ -492,10 +492,14 @@ def _cell(v):
 
 
 def vision_sigma(scenario, machine):
-    """The filter's vision noise sigma [um]: sensors.sigma_vision_um on the synthetic machine;
+    """The filter's vision noise sigma [um]: estimator.sigma_vision_um when given, else
+    sensors.sigma_vision_um on the synthetic machine;
     on the full one localizer.sigma_um, with sensors.sigma_vision_um (added to the image when
     the file gives it) in quadrature; poi_run's defaults when absent."""
     sensors = scenario.get("sensors") or {}
+    given = (scenario.get("estimator") or {}).get("sigma_vision_um")
+    if given is not None:
+        return given  # estimator.sigma_vision_um: the filter's R_v on either machine
     if machine == "full":
         loc = (scenario.get("localizer") or {}).get("sigma_um", 0.05)
         return math.hypot(loc, sensors["sigma_vision_um"]) if "sigma_vision_um" in sensors else loc

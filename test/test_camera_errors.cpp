@@ -332,6 +332,14 @@ TEST(CameraErrors, SigmaVisionAndOutliersActOnTheFullMachine) {
   EXPECT_NEAR(sc.estimator.sigma_vision_m, std::hypot(sc.localizer_sigma_m, 2.0e-6), 1e-15);
   EXPECT_NEAR(parse_scenario("simulation: {machine: full}\ndies: {offsets_um: [0]}\n").estimator.sigma_vision_m,
               0.05e-6, 1e-15);
+  // estimator.sigma_vision_um: the filter's R_v on either machine (poi_run --machine switches keep it).
+  Scenario o = parse_scenario("dies: {offsets_um: [0]}\nestimator: {sigma_vision_um: 3.0, vision_stamp_offset_us: 25}\n");
+  EXPECT_NEAR(o.estimator.sigma_vision_m, 3e-6, 1e-15);
+  EXPECT_NEAR(o.estimator.vision_stamp_offset_s, 25e-6, 1e-15);
+  o.set_machine(Machine::kFull);
+  EXPECT_NEAR(o.estimator.sigma_vision_m, 3e-6, 1e-15);
+  o.set_machine(Machine::kSynthetic);
+  EXPECT_NEAR(o.estimator.sigma_vision_m, 3e-6, 1e-15);
 }
 
 TEST(CameraErrors, ScenarioKeysNameTheirUnitsAndAreChecked) {

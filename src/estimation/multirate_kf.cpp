@@ -91,6 +91,7 @@ void EstimatorParams::validate(const std::string& prefix) const {
           "must be finite (< 0 selects Algorithm 4's (sigma_encoder + sigma_vision)/2)");
   require_non_negative(p + "history_s", history_s);
   require_non_negative(p + "vision_timeout_s", vision_timeout_s);
+  require_in_range(p + "vision_stamp_offset_s", vision_stamp_offset_s, -1.0, 1.0);
   if (history_s > 0.0) {
     require(history_s >= tau_vision_s + h_encoder_s, p + "history_s", history_s,
             "must be >= tau_vision_s + h_encoder_s = " + format_value(tau_vision_s + h_encoder_s) +
@@ -121,11 +122,12 @@ std::string EstimatorParams::to_string() const {
                 "sigma_encoder_m=%.17g sigma_vision_m=%.17g sigma_force_n=%.17g "
                 "initial_bias_sigma_m=%.17g die_change_sigma_m=%.17g gating=%d gate_probability=%.17g "
                 "slip_detection=%d bias_random_walk_m_per_sqrt_s=%.17g threshold_m=%.17g history_ticks=%d "
-                "encoder_gate_m=%.17g",
+                "encoder_gate_m=%.17g vision_stamp_offset_s=%.17g",
                 poi_motion::to_string(fusion), poi_motion::to_string(bias), h_encoder_s, h_vision_s,
                 tau_vision_s, sigma_encoder_m, sigma_vision_m, sigma_force_n, initial_bias_sigma_m,
                 die_change_sigma_m, gating ? 1 : 0, gate_probability, slip_detection ? 1 : 0,
-                bias_random_walk_m_per_sqrt_s, threshold_used_m(), history_ticks(), encoder_gate_m);
+                bias_random_walk_m_per_sqrt_s, threshold_used_m(), history_ticks(), encoder_gate_m,
+                vision_stamp_offset_s);
   return buf;
 }
 
@@ -301,6 +303,7 @@ void MultiRateKalmanFilter::tick(double u_prev_n, double z_encoder_m) {
   e.u_in = k_ == 0 ? 0.0 : u_prev_n;
   e.reopen_m2 = reopen;
   e.z_v = kNaN;
+  e.dt_v = 0.0;
   e.z_raw = z_encoder_m;
 
   // Mode 3 of Algorithm 3: the bias correction acts on this tick's encoder sample.
@@ -333,7 +336,11 @@ void MultiRateKalmanFilter::tick(double u_prev_n, double z_encoder_m) {
 
 bool MultiRateKalmanFilter::apply_threshold(const VisionSample& s) {
   if (!std::isfinite(s.capture_time_s) || !std::isfinite(s.position_m)) return false;
-  const std::int64_t st = std::llround(s.capture_time_s / p_.h_encoder_s);
+  // The tick nearest the frame's mid-exposure, and what is left of it.
+  const double t_mid = s.capture_time_s + p_.vision_stamp_offset_s;
+  const std::int64_t st = std::llround(t_mid / p_.h_encoder_s);
+  double dt_v = t_mid - static_cast<double>(st) * p_.h_encoder_s;
+  if (std::fabs(dt_v) < 1e-12) dt_v = 0.0;  // on the tick (rounding of k h only): the seed's row exactly
   if (st > k_ || st <= k_ - history_len_ || st < die_epoch_tick_) return false;
   const Entry& es = entry(st);
   if (es.tick != st || !std::isfinite(es.z_raw)) return false;
@@ -361,7 +368,11 @@ void MultiRateKalmanFilter::process_vision(const VisionSample& s, bool threshold
   if (!std::isfinite(s.capture_time_s) || !std::isfinite(s.position_m)) {
     return reject(VisionVerdict::kNonFinite, diag_.frames_non_finite);
   }
-  const std::int64_t st = std::llround(s.capture_time_s / p_.h_encoder_s);
+  // The tick nearest the frame's mid-exposure, and what is left of it.
+  const double t_mid = s.capture_time_s + p_.vision_stamp_offset_s;
+  const std::int64_t st = std::llround(t_mid / p_.h_encoder_s);
+  double dt_v = t_mid - static_cast<double>(st) * p_.h_encoder_s;
+  if (std::fabs(dt_v) < 1e-12) dt_v = 0.0;  // on the tick (rounding of k h only): the seed's row exactly
   out.capture_tick = st;
   out.delay_ticks = static_cast<int>(k_ - st);
   if (st > k_) return reject(VisionVerdict::kFromFuture, diag_.frames_from_future);
@@ -373,9 +384,10 @@ void MultiRateKalmanFilter::process_vision(const VisionSample& s, bool threshold
     return reject(VisionVerdict::kOutOfOrder, diag_.frames_out_of_order);
   }
 
-  const Vec PsCt = es.P_enc * c_v_;
-  const double S = c_v_.dot(PsCt) + R_v_;
-  const double nu = s.position_m - c_v_.dot(es.x_enc);
+  const Vec c = vision_row(dt_v);
+  const Vec PsCt = es.P_enc * c;
+  const double S = c.dot(PsCt) + R_v_;
+  const double nu = s.position_m - c.dot(es.x_enc);
   out.innovation_m = nu;
   out.innovation_var_m2 = S;
   out.nis = nu * nu / S;
@@ -385,11 +397,12 @@ void MultiRateKalmanFilter::process_vision(const VisionSample& s, bool threshold
   if (p_.fusion == DelayedFusion::kLarsen) {
     out.gain = fuse_larsen(st, nu, S, PsCt);
   } else {
-    out.gain = c_v_.dot(PsCt) / S;  // the gain at the capture instant
-    fuse_repropagate(st, s.position_m);
+    out.gain = c_v_.dot(PsCt) / S;  // the gain at the capture instant (on the POI, C_v)
+    fuse_repropagate(st, s.position_m, dt_v);
   }
   diag_.gain_sum += out.gain;
   es.z_v = s.position_m;
+  es.dt_v = dt_v;
   last_fusion_arrival_tick_ = k_;
   ++diag_.frames_fused;
   diag_.nis_sum += out.nis;
@@ -411,11 +424,11 @@ double MultiRateKalmanFilter::fuse_larsen(std::int64_t s, double nu, double S, c
   return c_v_.dot(Kstar);
 }
 
-void MultiRateKalmanFilter::fuse_repropagate(std::int64_t s, double z) {
+void MultiRateKalmanFilter::fuse_repropagate(std::int64_t s, double z, double dt_s) {
   Entry& es = entry(s);
   Vec x = es.x_enc;
   Mat P = es.P_enc;
-  scalar_update(x, P, c_v_, z, R_v_);
+  scalar_update(x, P, vision_row(dt_s), z, R_v_);
   for (std::int64_t j = s + 1; j <= k_; ++j) {
     Entry& ej = entry(j);
     predict(x, P, ej.u_in, ej.reopen_m2);
@@ -426,7 +439,7 @@ void MultiRateKalmanFilter::fuse_repropagate(std::int64_t s, double z) {
     }
     ej.x_enc = x;
     ej.P_enc = P;
-    if (std::isfinite(ej.z_v)) scalar_update(x, P, c_v_, ej.z_v, R_v_);
+    if (std::isfinite(ej.z_v)) scalar_update(x, P, vision_row(ej.dt_v), ej.z_v, R_v_);
   }
   x_ = x;
   P_ = P;

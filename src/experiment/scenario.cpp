@@ -25,8 +25,9 @@ Machine parse_machine(const std::string& s, const std::string& field) {
 
 void Scenario::set_machine(Machine m) {
   machine = m;
-  estimator.sigma_vision_m = m == Machine::kFull ? std::hypot(localizer_sigma_m, full_machine_vision_noise_m())
-                                                : sigma_vision_m;
+  estimator.sigma_vision_m = estimator_sigma_vision_m > 0.0 ? estimator_sigma_vision_m
+                             : m == Machine::kFull    ? std::hypot(localizer_sigma_m, full_machine_vision_noise_m())
+                                                      : sigma_vision_m;
 }
 
 int Scenario::ticks_per_iteration() const {
@@ -264,6 +265,10 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
     ep.gating = es.boolean("gating", ep.gating);
     ep.gate_probability = es.number("gate_probability", ep.gate_probability, 1.0, 0.5, 1.0);
     ep.encoder_gate_m = es.number("encoder_gate_um", ep.encoder_gate_m, 1e-6, 0.0, 1e6);
+    ep.vision_stamp_offset_s = es.number("vision_stamp_offset_us", ep.vision_stamp_offset_s, 1e-6, -1e6, 1e6);
+    // The filter's R_v when it should not be the machine's (a camera whose
+    // error the machine's key does not say: camera_errors' faithful profile).
+    sc.estimator_sigma_vision_m = es.number("sigma_vision_um", -1e-6, 1e-6, 1e-6, 1e4);
     ep.initial_position_sigma_m = es.number("initial_position_sigma_um", ep.initial_position_sigma_m, 1e-6, 1e-6, 1e6);
     ep.initial_velocity_sigma_m_per_s =
         es.number("initial_velocity_sigma_mm_per_s", ep.initial_velocity_sigma_m_per_s, 1e-3, 1e-6, 1e6);

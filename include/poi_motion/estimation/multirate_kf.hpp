@@ -97,6 +97,13 @@ struct EstimatorParams {
   //! bias augmented or none only: the threshold modes move the encoder's
   //! frame by design.
   double encoder_gate_m = 20e-6;
+  //! The exposure's velocity term [s]: a frame's mid-exposure (where the
+  //! motion-blurred centroid is) lies this long after its stamp (a camera
+  //! stamped at the trigger: exposure / 2).  The frame is applied at the tick
+  //! nearest its mid-exposure t_m, with the row C_v = [1, t_m - s h, 1] (the
+  //! table's motion over the rest of the interval), so a stamp between ticks
+  //! costs nothing either.  0: the stamp is the mid-exposure (the seed's model).
+  double vision_stamp_offset_s = 0.0;
   bool slip_detection = true;                    //!< CUSUM change detection on b
   double cusum_drift = 0.5;                      //!< CUSUM allowance kappa [innovation sigmas]
   double cusum_threshold = 9.0;                  //!< CUSUM alarm level h [innovation sigmas]
@@ -253,17 +260,20 @@ class MultiRateKalmanFilter {
     Vec x_enc = Vec::Zero();    //!< estimate at k after the encoder update only
     Mat P_enc = Mat::Zero();
     double z_v = 0.0;           //!< vision sample captured at k and fused (NaN if none)
+    double dt_v = 0.0;          //!< its mid-exposure minus k h [s] (the row's velocity term)
   };
 
   Entry& entry(std::int64_t k) { return history_[static_cast<std::size_t>(k % history_len_)]; }
   void predict(Vec& x, Mat& P, double u, double reopen_m2) const;
+  //! The vision row for a frame taken dt_s after its tick: [1, dt_s, 1].
+  Vec vision_row(double dt_s) const { return Vec(c_v_(0), dt_s, c_v_(2)); }
   //! Scalar update; returns the gain.  c is a row of C_e or C_v.
   static Vec scalar_update(Vec& x, Mat& P, const Vec& c, double z, double R);
   void encoder_update(Entry& e);
   void process_vision(const VisionSample& s, bool threshold_fired);
   //! Returns C_v K*, the frame's weight on the POI estimate.
-  double fuse_larsen(std::int64_t s, double z, double S, const Vec& PsCt);
-  void fuse_repropagate(std::int64_t s, double z);
+  double fuse_larsen(std::int64_t s, double z, double S, const Vec& PsCt);  // (PsCt: P_s c^T of the frame's row)
+  void fuse_repropagate(std::int64_t s, double z, double dt_s);
   //! Returns true on an alarm (and schedules the re-open).
   bool update_change_detector(double nu, double S);
   //! Algorithm 4 on a frame that arrived this tick; true if it fired.

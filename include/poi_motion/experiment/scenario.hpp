@@ -86,6 +86,9 @@ struct Scenario {
   LocalizerParams localizer;             //!< full machine: the die localiser
   double localizer_sigma_m = 0.05e-6;    //!< full machine: the localiser's accuracy (bench_vision: 0.043 um), the filter's R_v
                                          //!< (with sensors.sigma_vision_um given: sqrt(localizer^2 + sigma_vision^2))
+  //! estimator.sigma_vision_um [m]: the filter's R_v on either machine; < 0: the machine's
+  //! (sigma_vision_m, or on the full machine localizer and the added noise in quadrature).
+  double estimator_sigma_vision_m = -1.0;
   //! The full machine's added white vision noise [m]: sigma_vision_m when given, else 0.
   double full_machine_vision_noise_m() const { return sigma_vision_given ? sigma_vision_m : 0.0; }
 
