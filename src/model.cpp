@@ -44,6 +44,20 @@ Eigen::MatrixXd expm(const Eigen::MatrixXd& M) {
   return R;
 }
 
+DiscreteMode discretize_mode(double hz, double damping, double h_s) {
+  require(std::isfinite(hz) && hz > 0.0, "mode frequency [Hz]", hz, "must be positive");
+  require(std::isfinite(damping) && damping > 0.0 && damping < 1.0, "mode damping", damping, "must lie in (0, 1)");
+  const double w = 2.0 * M_PI * hz;
+  Eigen::MatrixXd A(2, 2), B(2, 1), F, G;
+  A << 0.0, 1.0, -w * w, -2.0 * damping * w;
+  B << 0.0, w * w;
+  zoh_discretize(A, B, h_s, F, G);
+  DiscreteMode d;
+  d.F = F;
+  d.G = G.col(0);
+  return d;
+}
+
 void zoh_discretize(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B, double h_s, Eigen::MatrixXd& F,
                     Eigen::MatrixXd& G) {
   require_positive("h_s", h_s);

@@ -342,6 +342,62 @@ TEST(CameraErrors, SigmaVisionAndOutliersActOnTheFullMachine) {
   EXPECT_NEAR(o.estimator.sigma_vision_m, 3e-6, 1e-15);
 }
 
+// The estimator's camera mode (estimator.camera_mode_*): the bridge driven
+// by the drive's force is run by the filter on the forces it sends, and each
+// frame is taken less the camera's displacement at its mid-exposure.  With
+// the machine's own mode and no floor excitation it cancels the vibration
+// (every die's SSE and MAE as with the ideal camera, to rounding); the filter
+// without it pays for the vibration; with the floor on (not modelled: white in
+// R_v) it pays only for the floor.
+TEST(CameraErrors, TheEstimatorsCameraModeCancelsTheForcedVibration) {
+  const Scenario ideal = load_scenario(kConfig + "scenario1_hv1.yaml");
+  Scenario shaken = ideal;
+  shaken.camera_errors.vibration_m_per_n = 45e-9;
+  shaken.camera_errors.vibration_damping = 0.05;
+  Scenario modelled = shaken;
+  modelled.estimator.camera_mode_hz = shaken.camera_errors.vibration_hz;
+  modelled.estimator.camera_mode_damping = shaken.camera_errors.vibration_damping;
+  modelled.estimator.camera_mode_m_per_n = 45e-9;
+  Scenario floor = modelled;
+  floor.camera_errors.vibration_floor_m = 0.3e-6;
+  Scenario floor_unmodelled = floor;
+  floor_unmodelled.estimator.camera_mode_m_per_n = 0.0;
+  constexpr int kSeeds = 20;
+  const auto mean_of = [&](const Scenario& sc, double DieMetrics::*field) {
+    std::vector<double> per_die(sc.offsets_m.size(), 0.0);
+    for (int seed = 1; seed <= kSeeds; ++seed) {
+      RunOptions o;
+      o.seed = static_cast<std::uint64_t>(seed);
+      const RunResult r = run_closed_loop(sc, o);
+      for (std::size_t d = 0; d < r.dies.size(); ++d) per_die[d] += r.dies[d].*field / kSeeds;
+    }
+    return per_die;
+  };
+  const std::vector<double> sse_i = mean_of(ideal, &DieMetrics::sse_m), mae_i = mean_of(ideal, &DieMetrics::mae_m);
+  const std::vector<double> sse_s = mean_of(shaken, &DieMetrics::sse_m), mae_s = mean_of(shaken, &DieMetrics::mae_m);
+  const std::vector<double> sse_m = mean_of(modelled, &DieMetrics::sse_m),
+                            mae_m = mean_of(modelled, &DieMetrics::mae_m);
+  const std::vector<double> mae_f = mean_of(floor, &DieMetrics::mae_m),
+                            mae_fu = mean_of(floor_unmodelled, &DieMetrics::mae_m);
+  // Paired seeds: the same noise in every run, so the differences are the camera's.
+  double cost = 0.0, floor_with = 0.0, floor_without = 0.0;
+  for (std::size_t d = 0; d < sse_i.size(); ++d) {
+    std::printf("die %zu, %d seeds: SSE / MAE um: ideal camera %.3f / %.3f; vibration, filter without the mode "
+                "%.3f / %.3f, with it %.3f / %.3f; with a 0.3 um floor, MAE with the mode %.3f, without %.3f\n",
+                d + 1, kSeeds, 1e6 * sse_i[d], 1e6 * mae_i[d], 1e6 * sse_s[d], 1e6 * mae_s[d], 1e6 * sse_m[d],
+                1e6 * mae_m[d], 1e6 * mae_f[d], 1e6 * mae_fu[d]);
+    EXPECT_NEAR(sse_m[d], sse_i[d], 1e-12) << "die " << d + 1;
+    EXPECT_NEAR(mae_m[d], mae_i[d], 1e-12) << "die " << d + 1;
+    cost += mae_s[d] - mae_i[d];
+    floor_with += mae_f[d];
+    floor_without += mae_fu[d];
+  }
+  std::printf("MAE summed over the dies: the vibration costs the filter without the mode %.3f um; with the floor "
+              "%.3f um with the mode, %.3f um without\n", 1e6 * cost, 1e6 * floor_with, 1e6 * floor_without);
+  EXPECT_GT(cost, 0.08e-6);
+  EXPECT_LT(floor_with, floor_without);
+}
+
 TEST(CameraErrors, ScenarioKeysNameTheirUnitsAndAreChecked) {
   const Scenario f = parse_scenario("dies: {offsets_um: [0]}\ncamera_errors: {profile: faithful, edge_die_um: 1.0}\n");
   EXPECT_DOUBLE_EQ(f.camera_errors.edge_die_sigma_m, 1e-6);

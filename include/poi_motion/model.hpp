@@ -38,6 +38,16 @@ Eigen::Vector2d mass_damper_B(const MassDamperParams& p);
 void zoh_discretize(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B, double h_s,
                     Eigen::MatrixXd& F, Eigen::MatrixXd& G);
 
+//! A lightly damped mode c'' + 2 zeta w c' + w^2 c = w^2 f, w = 2 pi hz (f:
+//! its static deflection, held over the period), exactly discretised:
+//! (c, c')_{k+1} = F (c, c')_k + G f_k.  The camera's bridge on the simulated
+//! machine and the estimator's model of it.  Not real-time safe.
+struct DiscreteMode {
+  Eigen::Matrix2d F = Eigen::Matrix2d::Identity();
+  Eigen::Vector2d G = Eigen::Vector2d::Zero();
+};
+DiscreteMode discretize_mode(double hz, double damping, double h_s);
+
 //! Eq. 7 for the mass-damper, in closed form.  Throws ConfigError on bad
 //! parameters or h_s <= 0.
 DiscreteMassDamper discretize(const MassDamperParams& p, double h_s);

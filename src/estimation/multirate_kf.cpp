@@ -92,6 +92,11 @@ void EstimatorParams::validate(const std::string& prefix) const {
   require_non_negative(p + "history_s", history_s);
   require_non_negative(p + "vision_timeout_s", vision_timeout_s);
   require_in_range(p + "vision_stamp_offset_s", vision_stamp_offset_s, -1.0, 1.0);
+  require(std::isfinite(camera_mode_hz) && camera_mode_hz > 0.0 && camera_mode_hz <= 1e4, p + "camera_mode_hz",
+          camera_mode_hz, "must lie in (0, 1e4] Hz");
+  require(std::isfinite(camera_mode_damping) && camera_mode_damping > 0.0 && camera_mode_damping < 1.0,
+          p + "camera_mode_damping", camera_mode_damping, "must lie in (0, 1)");
+  require_in_range(p + "camera_mode_m_per_n", camera_mode_m_per_n, 0.0, 1e-3);
   if (history_s > 0.0) {
     require(history_s >= tau_vision_s + h_encoder_s, p + "history_s", history_s,
             "must be >= tau_vision_s + h_encoder_s = " + format_value(tau_vision_s + h_encoder_s) +
@@ -122,12 +127,12 @@ std::string EstimatorParams::to_string() const {
                 "sigma_encoder_m=%.17g sigma_vision_m=%.17g sigma_force_n=%.17g "
                 "initial_bias_sigma_m=%.17g die_change_sigma_m=%.17g gating=%d gate_probability=%.17g "
                 "slip_detection=%d bias_random_walk_m_per_sqrt_s=%.17g threshold_m=%.17g history_ticks=%d "
-                "encoder_gate_m=%.17g vision_stamp_offset_s=%.17g",
+                "encoder_gate_m=%.17g vision_stamp_offset_s=%.17g camera_mode_m_per_n=%.17g",
                 poi_motion::to_string(fusion), poi_motion::to_string(bias), h_encoder_s, h_vision_s,
                 tau_vision_s, sigma_encoder_m, sigma_vision_m, sigma_force_n, initial_bias_sigma_m,
                 die_change_sigma_m, gating ? 1 : 0, gate_probability, slip_detection ? 1 : 0,
                 bias_random_walk_m_per_sqrt_s, threshold_used_m(), history_ticks(), encoder_gate_m,
-                vision_stamp_offset_s);
+                vision_stamp_offset_s, camera_mode_m_per_n);
   return buf;
 }
 
@@ -176,6 +181,14 @@ void MultiRateKalmanFilter::init(const EstimatorParams& params, const Vec& x0) {
   reset_change_detector();
   history_len_ = p_.history_ticks();
   history_.assign(static_cast<std::size_t>(history_len_), Entry{});
+  cam_.setZero();
+  cam_F_.setIdentity();
+  cam_G_.setZero();
+  if (p_.camera_mode_m_per_n > 0.0) {
+    const DiscreteMode mode = discretize_mode(p_.camera_mode_hz, p_.camera_mode_damping, p_.h_encoder_s);
+    cam_F_ = mode.F;
+    cam_G_ = mode.G * p_.camera_mode_m_per_n;
+  }
   queue_size_ = 0;
   diag_ = EstimatorDiagnostics{};
   last_outcome_ = VisionOutcome{};
@@ -298,13 +311,34 @@ void MultiRateKalmanFilter::tick(double u_prev_n, double z_encoder_m) {
     reset_change_detector();
   }
 
+  // The camera's bridge, on the force of the period that ended.
+  if (p_.camera_mode_m_per_n > 0.0 && k_ > 0) cam_ = cam_F_ * cam_ + cam_G_ * u_prev_n;
+
   Entry& e = entry(k_);
   e.tick = k_;
   e.u_in = k_ == 0 ? 0.0 : u_prev_n;
+  e.cam = cam_;
   e.reopen_m2 = reopen;
   e.z_v = kNaN;
   e.dt_v = 0.0;
   e.z_raw = z_encoder_m;
+
+  // The frames less the modelled camera at their mid-exposure (a frame whose
+  // tick is not in the history is rejected below, as it is).
+  if (p_.camera_mode_m_per_n > 0.0) {
+    for (int i = 0; i < queue_size_; ++i) {
+      VisionSample& q = queue_[static_cast<std::size_t>(i)];
+      if (!std::isfinite(q.capture_time_s) || !std::isfinite(q.position_m)) continue;
+      const double t_mid = q.capture_time_s + p_.vision_stamp_offset_s;
+      const double ticks = std::round(t_mid / p_.h_encoder_s);
+      if (!(ticks >= 0.0 && ticks <= static_cast<double>(k_))) continue;
+      const std::int64_t st = static_cast<std::int64_t>(ticks);
+      const Entry& es = entry(st);
+      if (es.tick != st) continue;
+      const double dt = t_mid - ticks * p_.h_encoder_s;
+      q.position_m -= es.cam(0) + dt * es.cam(1);
+    }
+  }
 
   // Mode 3 of Algorithm 3: the bias correction acts on this tick's encoder sample.
   literal_correction_m_ = 0.0;

@@ -266,6 +266,9 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
     ep.gate_probability = es.number("gate_probability", ep.gate_probability, 1.0, 0.5, 1.0);
     ep.encoder_gate_m = es.number("encoder_gate_um", ep.encoder_gate_m, 1e-6, 0.0, 1e6);
     ep.vision_stamp_offset_s = es.number("vision_stamp_offset_us", ep.vision_stamp_offset_s, 1e-6, -1e6, 1e6);
+    ep.camera_mode_hz = es.number("camera_mode_hz", ep.camera_mode_hz, 1.0, 1e-3, 1e4);
+    ep.camera_mode_damping = es.number("camera_mode_damping", ep.camera_mode_damping, 1.0, 1e-4, 0.99);
+    ep.camera_mode_m_per_n = es.number("camera_mode_nm_per_n", ep.camera_mode_m_per_n, 1e-9, 0.0, 1e6);
     // The filter's R_v when it should not be the machine's (a camera whose
     // error the machine's key does not say: camera_errors' faithful profile).
     sc.estimator_sigma_vision_m = es.number("sigma_vision_um", -1e-6, 1e-6, 1e-6, 1e4);

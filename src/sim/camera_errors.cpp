@@ -57,13 +57,9 @@ CameraErrors::CameraErrors(const CameraErrorParams& params, double h_s, std::siz
   require_positive("h_s", h_s);
   // The mode, exactly discretised: x = (c, c'), input in metres of static
   // deflection (g u + q), held over the period.
-  const double w = 2.0 * M_PI * p_.vibration_hz, z = p_.vibration_damping;
-  Eigen::MatrixXd A(2, 2), B(2, 1), F, G;
-  A << 0.0, 1.0, -w * w, -2.0 * z * w;
-  B << 0.0, w * w;
-  zoh_discretize(A, B, h_s, F, G);
-  F_ = F;
-  G_ = G.col(0);
+  const DiscreteMode mode = discretize_mode(p_.vibration_hz, p_.vibration_damping, h_s);
+  F_ = mode.F;
+  G_ = mode.G;
   // The floor: white per period, scaled so that the stationary standard
   // deviation of c is vibration_floor_m (the discrete Lyapunov equation
   // P = F P F' + G G', by doubling).
@@ -111,7 +107,9 @@ void CameraErrors::begin_frame(double velocity_m_per_s) {
   const double frame = p_.edge_frame_sigma_m > 0.0 ? p_.edge_frame_sigma_m * rng_.normal() : 0.0;
   const double jitter = p_.trigger_jitter_s > 0.0 ? p_.trigger_jitter_s * rng_.normal() : 0.0;
   const double v = std::isfinite(velocity_m_per_s) ? velocity_m_per_s : 0.0;
-  frame_common_m_ = frame + v * (p_.stamp_offset_s + jitter);
+  // The scene at mid-exposure: the table's motion and the camera's own over
+  // the offset (and the trigger's jitter) from the stamp.
+  frame_common_m_ = frame + (v + c_(1)) * (p_.stamp_offset_s + jitter);
 }
 
 double CameraErrors::die_error_m(int die, double x_field_m) const {

@@ -104,6 +104,15 @@ struct EstimatorParams {
   //! table's motion over the rest of the interval), so a stamp between ticks
   //! costs nothing either.  0: the stamp is the mid-exposure (the seed's model).
   double vision_stamp_offset_s = 0.0;
+  //! The camera's vibration against the table, modelled: its bridge is a
+  //! mode (camera_mode_hz, camera_mode_damping) deflected camera_mode_m_per_n
+  //! per newton of the drive's force (its reaction).  The filter runs the mode
+  //! on the forces it knows (exactly discretised, from rest) and takes each
+  //! frame less the camera's displacement at its mid-exposure.  What excites
+  //! the mode otherwise (the floor) stays in R_v.  0 N/m: off (the seed's model).
+  double camera_mode_hz = 120.0;       //!< (0, 1e4]
+  double camera_mode_damping = 0.05;   //!< (0, 1)
+  double camera_mode_m_per_n = 0.0;    //!< [m/N], >= 0; 0: no camera model
   bool slip_detection = true;                    //!< CUSUM change detection on b
   double cusum_drift = 0.5;                      //!< CUSUM allowance kappa [innovation sigmas]
   double cusum_threshold = 9.0;                  //!< CUSUM alarm level h [innovation sigmas]
@@ -228,6 +237,8 @@ class MultiRateKalmanFilter {
   //! (z_encoder_m NaN = missing sample), then every queued vision sample.
   void tick(double u_prev_n, double z_encoder_m);
 
+  //! The modelled camera displacement now [m] (0 without camera_mode_m_per_n).
+  double camera_displacement_m() const { return cam_(0); }
   const Vec& state() const { return x_; }
   const Mat& covariance() const { return P_; }
   std::int64_t current_tick() const { return k_; }
@@ -261,6 +272,7 @@ class MultiRateKalmanFilter {
     Mat P_enc = Mat::Zero();
     double z_v = 0.0;           //!< vision sample captured at k and fused (NaN if none)
     double dt_v = 0.0;          //!< its mid-exposure minus k h [s] (the row's velocity term)
+    Eigen::Vector2d cam = Eigen::Vector2d::Zero();  //!< the modelled camera (displacement, velocity) at k
   };
 
   Entry& entry(std::int64_t k) { return history_[static_cast<std::size_t>(k % history_len_)]; }
@@ -291,6 +303,9 @@ class MultiRateKalmanFilter {
   Mat Q_ = Mat::Zero();
   Vec c_e_ = Vec(1.0, 0.0, 0.0);
   Vec c_v_ = Vec(1.0, 0.0, 1.0);
+  Eigen::Matrix2d cam_F_ = Eigen::Matrix2d::Identity();  //!< the camera mode, discretised
+  Eigen::Vector2d cam_G_ = Eigen::Vector2d::Zero();      //!< per newton (camera_mode_m_per_n folded in)
+  Eigen::Vector2d cam_ = Eigen::Vector2d::Zero();        //!< its state now
   double R_e_ = 0.0, R_v_ = 0.0;
   double gate_nis_ = 0.0;
   double threshold_m_ = 0.0;

@@ -22,8 +22,9 @@
 //               (its RMS over the field is sigma), the phase drawn per machine;
 //   exposure    the frame is stamped at the trigger while the motion-blurred
 //               centroid is at mid-exposure (stamp_offset_s = exposure / 2:
-//               an error of v * exposure / 2), and the trigger itself jitters
-//               against its stamp (N(0, trigger_jitter^2) seconds, times v).
+//               an error of (v + c') * exposure / 2: the table's and the
+//               camera's own motion), and the trigger itself jitters against
+//               its stamp (N(0, trigger_jitter^2) seconds, times v + c').
 // All zero: the ideal camera (no draw changes any other random stream: the
 // errors draw from their own).  Real-time safe after construction.
 #pragma once
