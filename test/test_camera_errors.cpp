@@ -398,6 +398,78 @@ TEST(CameraErrors, TheEstimatorsCameraModeCancelsTheForcedVibration) {
   EXPECT_LT(floor_with, floor_without);
 }
 
+// A fiducial on the table beside each die (camera_errors.fiducial, the
+// synthetic machine): the die is reported against the mark measured in the
+// same frame, so what moves the whole image (the camera's bridge, its drift,
+// the exposure's motion) cancels, and the filter takes the frames as
+// measurements of the die's offset.  The edge errors and the calibration's
+// difference between the two places remain.
+TEST(CameraErrors, TheFiducialCancelsWhatMovesTheWholeImage) {
+  Scenario sc = parse_scenario("dies: {offsets_um: [20, 15, 10]}\ncamera_errors: {profile: faithful, fiducial: true}\n"
+                               "sensors: {sigma_vision_um: 0.000001}\n");
+  EXPECT_TRUE(sc.estimator.vision_measures_offset);
+  SimulatedMachine m(sc, 4);
+  cv::Mat frame;
+  int frames = 0;
+  for (std::int64_t k = 0; k < sc.total_ticks(); ++k) {
+    m.begin_tick(k);
+    const Capture c = m.capture(0.0, frame);
+    if (c.captured) {
+      const double truth = m.die_position_m(c.die, m.time_s());
+      const double mark = m.table_position_m() + c.d_nom_m + sc.camera_errors.fiducial_offset_m;
+      const CameraErrors& e = m.camera_errors();
+      // The report is the die's place on the table (d_nom + its offset) as the
+      // mark says it, off by the die's errors less the mark's.
+      const double on_table = truth - m.table_position_m();
+      EXPECT_NEAR(c.synthetic_m - on_table, e.die_error_m(c.die, truth) - e.fiducial_error_m(mark), 1e-11);
+      // ... which hold no vibration nor drift: the edge, its frame noise, the
+      // calibration's two places and the mark's own noise only.
+      EXPECT_LT(std::fabs(c.synthetic_m - on_table - e.edge_m(c.die)), 4e-6);
+      ++frames;
+    }
+    m.encoder();
+    m.apply_force(20.0 * std::sin(2.0 * M_PI * 30.0 * m.time_s()));
+  }
+  EXPECT_GT(frames, 100);
+  // Refused where it is not built, and without a filter state for the offset.
+  const auto error_of = [](const std::string& yaml) {
+    try {
+      Scenario s = parse_scenario("dies: {offsets_um: [0]}\n" + yaml);
+      s.set_machine(Machine::kFull);
+    } catch (const ConfigError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(error_of("camera_errors: {fiducial: true}\n").find("camera_errors.fiducial = true: the full machine"),
+            std::string::npos);
+  EXPECT_NE(error_of("camera_errors: {fiducial: true}\nestimator: {bias: none}\n").find("needs estimator.bias"),
+            std::string::npos);
+
+  // In the loop, 20 paired seeds of Scenario 1 with the faithful camera (and
+  // 0.3 um of white noise in place of the seed's 3.5): the fiducial takes out
+  // the drift's offset and the camera's motion.
+  Scenario base = load_scenario(kConfig + "scenario1_hv1.yaml");
+  base.sigma_vision_m = 0.3e-6;
+  base.camera_errors = CameraErrorParams::faithful(base.camera.exposure_s);
+  base.estimator.sigma_vision_m = 3.5e-6;
+  Scenario fid = base;
+  fid.camera_errors.fiducial = true;
+  fid.estimator.vision_measures_offset = true;
+  fid.estimator.sigma_vision_m = 2.2e-6;  // the edge (2.0) and what is left
+  double sse_base = 0.0, sse_fid = 0.0;
+  constexpr int kSeeds = 20;
+  for (int seed = 1; seed <= kSeeds; ++seed) {
+    RunOptions o;
+    o.seed = static_cast<std::uint64_t>(seed);
+    for (const DieMetrics& d : run_closed_loop(base, o).dies) sse_base += d.sse_m / (5.0 * kSeeds);
+    for (const DieMetrics& d : run_closed_loop(fid, o).dies) sse_fid += d.sse_m / (5.0 * kSeeds);
+  }
+  std::printf("faithful camera, %d seeds x 5 dies: SSE mean %.3f um without the fiducial, %.3f um with it\n", kSeeds,
+              1e6 * sse_base, 1e6 * sse_fid);
+  EXPECT_LT(sse_fid, 0.85 * sse_base);
+}
+
 TEST(CameraErrors, ScenarioKeysNameTheirUnitsAndAreChecked) {
   const Scenario f = parse_scenario("dies: {offsets_um: [0]}\ncamera_errors: {profile: faithful, edge_die_um: 1.0}\n");
   EXPECT_DOUBLE_EQ(f.camera_errors.edge_die_sigma_m, 1e-6);

@@ -97,6 +97,8 @@ void EstimatorParams::validate(const std::string& prefix) const {
   require(std::isfinite(camera_mode_damping) && camera_mode_damping > 0.0 && camera_mode_damping < 1.0,
           p + "camera_mode_damping", camera_mode_damping, "must lie in (0, 1)");
   require_in_range(p + "camera_mode_m_per_n", camera_mode_m_per_n, 0.0, 1e-3);
+  require(!vision_measures_offset || bias == BiasHandling::kAugmented, p + "vision_measures_offset", 1.0,
+          "needs bias 'augmented' (frames against a fiducial measure the die's offset, a state of the filter)");
   if (history_s > 0.0) {
     require(history_s >= tau_vision_s + h_encoder_s, p + "history_s", history_s,
             "must be >= tau_vision_s + h_encoder_s = " + format_value(tau_vision_s + h_encoder_s) +
@@ -127,12 +129,12 @@ std::string EstimatorParams::to_string() const {
                 "sigma_encoder_m=%.17g sigma_vision_m=%.17g sigma_force_n=%.17g "
                 "initial_bias_sigma_m=%.17g die_change_sigma_m=%.17g gating=%d gate_probability=%.17g "
                 "slip_detection=%d bias_random_walk_m_per_sqrt_s=%.17g threshold_m=%.17g history_ticks=%d "
-                "encoder_gate_m=%.17g vision_stamp_offset_s=%.17g camera_mode_m_per_n=%.17g",
+                "encoder_gate_m=%.17g vision_stamp_offset_s=%.17g camera_mode_m_per_n=%.17g vision_measures_offset=%d",
                 poi_motion::to_string(fusion), poi_motion::to_string(bias), h_encoder_s, h_vision_s,
                 tau_vision_s, sigma_encoder_m, sigma_vision_m, sigma_force_n, initial_bias_sigma_m,
                 die_change_sigma_m, gating ? 1 : 0, gate_probability, slip_detection ? 1 : 0,
                 bias_random_walk_m_per_sqrt_s, threshold_used_m(), history_ticks(), encoder_gate_m,
-                vision_stamp_offset_s, camera_mode_m_per_n);
+                vision_stamp_offset_s, camera_mode_m_per_n, vision_measures_offset ? 1 : 0);
   return buf;
 }
 
@@ -325,7 +327,7 @@ void MultiRateKalmanFilter::tick(double u_prev_n, double z_encoder_m) {
 
   // The frames less the modelled camera at their mid-exposure (a frame whose
   // tick is not in the history is rejected below, as it is).
-  if (p_.camera_mode_m_per_n > 0.0) {
+  if (p_.camera_mode_m_per_n > 0.0 && !p_.vision_measures_offset) {
     for (int i = 0; i < queue_size_; ++i) {
       VisionSample& q = queue_[static_cast<std::size_t>(i)];
       if (!std::isfinite(q.capture_time_s) || !std::isfinite(q.position_m)) continue;

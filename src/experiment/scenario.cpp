@@ -24,6 +24,10 @@ Machine parse_machine(const std::string& s, const std::string& field) {
 }
 
 void Scenario::set_machine(Machine m) {
+  if (m == Machine::kFull && camera_errors.fiducial) {
+    throw ConfigError("camera_errors.fiducial = true: the full machine does not render a fiducial (the synthetic "
+                      "machine only)");
+  }
   machine = m;
   estimator.sigma_vision_m = estimator_sigma_vision_m > 0.0 ? estimator_sigma_vision_m
                              : m == Machine::kFull    ? std::hypot(localizer_sigma_m, full_machine_vision_noise_m())
@@ -240,6 +244,9 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
     er.calibration_period_m = ce.number("calibration_period_um", er.calibration_period_m, 1e-6, 1.0, 1e6);
     er.stamp_offset_s = ce.number("stamp_offset_us", er.stamp_offset_s, 1e-6, -1e4, 1e4);
     er.trigger_jitter_s = ce.number("trigger_jitter_us", er.trigger_jitter_s, 1e-6, 0.0, 1e4);
+    er.fiducial = ce.boolean("fiducial", er.fiducial);
+    er.fiducial_offset_m = ce.number("fiducial_offset_um", er.fiducial_offset_m, 1e-6, -1e4, 1e4);
+    er.fiducial_sigma_m = ce.number("fiducial_sigma_um", er.fiducial_sigma_m, 1e-6, 0.0, 1e3);
     ce.finish();
 
     Section loc(top.get("localizer"), "localizer");
@@ -305,6 +312,11 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
     ep.h_vision_s = sc.h_vision_s;
     ep.tau_vision_s = sc.tau_vision_s;
     ep.sigma_encoder_m = sc.sigma_encoder_m;
+    if (sc.camera_errors.fiducial && ep.bias != BiasHandling::kAugmented) {
+      throw ConfigError("camera_errors.fiducial = true: needs estimator.bias 'augmented' (the frames then measure the "
+                        "die's offset, a state of the filter), not '" + std::string(to_string(ep.bias)) + "'");
+    }
+    ep.vision_measures_offset = sc.camera_errors.fiducial;  // the frames are the die against the mark
     sc.set_machine(sc.machine);  // R_v: the noise of what the filter receives
     ep.sigma_force_n = sc.force_noise_n;
     if (sc.tau_vision_jitter_s > 0.0 && ep.history_s == 0.0) {

@@ -115,6 +115,15 @@ Capture SimulatedMachine::capture_scene(double roi_request_m) {
     const double x_seen = die_position_m(seen, t);
     c.synthetic_m = x_seen + noise + camera_errors_.die_error_m(seen, x_seen);
     if (u_out < sc_.outlier_probability) c.synthetic_m += (u_sign < 0.5 ? -1.0 : 1.0) * sc_.pitch_m;
+    if (sc_.camera_errors.fiducial) {
+      // The die against the mark beside it, measured in the same frame: the
+      // report is the die's place as the mark says (the mark's nominal place
+      // on the table, table + d_nom + offset, plus the measured difference),
+      // so what moves both in the image cancels.
+      const double x_mark = table_position_m() + c.d_nom_m + sc_.camera_errors.fiducial_offset_m;
+      const double m_mark = x_mark + camera_errors_.fiducial_error_m(x_mark);
+      c.synthetic_m = c.synthetic_m - m_mark + (c.d_nom_m + sc_.camera_errors.fiducial_offset_m);
+    }
     return c;
   }
   // The ROI (a whole-pixel window of the sensor) is placed where the

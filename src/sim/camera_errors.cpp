@@ -49,10 +49,12 @@ void CameraErrorParams::validate(const std::string& prefix) const {
           p + "calibration_period_m", calibration_period_m, "must lie in (0, 1] m");
   require_in_range(p + "stamp_offset_s", stamp_offset_s, -1e-2, 1e-2);
   require_in_range(p + "trigger_jitter_s", trigger_jitter_s, 0.0, 1e-2);
+  require_in_range(p + "fiducial_offset_m", fiducial_offset_m, -1e-2, 1e-2);
+  require_in_range(p + "fiducial_sigma_m", fiducial_sigma_m, 0.0, 1e-3);
 }
 
 CameraErrors::CameraErrors(const CameraErrorParams& params, double h_s, std::size_t dies, std::uint64_t seed)
-    : p_(params), ideal_(params.ideal()), h_s_(h_s), rng_(derive_seed(seed, 6)) {
+    : p_(params), ideal_(params.ideal() && !params.fiducial), h_s_(h_s), rng_(derive_seed(seed, 6)) {
   p_.validate();
   require_positive("h_s", h_s);
   // The mode, exactly discretised: x = (c, c'), input in metres of static
@@ -109,12 +111,20 @@ void CameraErrors::begin_frame(double velocity_m_per_s) {
   const double v = std::isfinite(velocity_m_per_s) ? velocity_m_per_s : 0.0;
   // The scene at mid-exposure: the table's motion and the camera's own over
   // the offset (and the trigger's jitter) from the stamp.
-  frame_common_m_ = frame + (v + c_(1)) * (p_.stamp_offset_s + jitter);
+  frame_edge_m_ = frame;
+  frame_motion_m_ = (v + c_(1)) * (p_.stamp_offset_s + jitter);
+  // (Drawn last, and only with a fiducial: the other draws stay as they were.)
+  frame_fiducial_m_ = p_.fiducial && p_.fiducial_sigma_m > 0.0 ? p_.fiducial_sigma_m * rng_.normal() : 0.0;
 }
 
 double CameraErrors::die_error_m(int die, double x_field_m) const {
   if (ideal_) return 0.0;
-  return c_(0) + drift_m_ + edge_m(die) + calibration_m(x_field_m) + frame_common_m_;
+  return c_(0) + drift_m_ + edge_m(die) + calibration_m(x_field_m) + frame_edge_m_ + frame_motion_m_;
+}
+
+double CameraErrors::fiducial_error_m(double x_field_m) const {
+  if (ideal_ || !p_.fiducial) return 0.0;
+  return c_(0) + drift_m_ + calibration_m(x_field_m) + frame_motion_m_ + frame_fiducial_m_;
 }
 
 }  // namespace poi_motion

@@ -113,6 +113,11 @@ struct EstimatorParams {
   double camera_mode_hz = 120.0;       //!< (0, 1e4]
   double camera_mode_damping = 0.05;   //!< (0, 1)
   double camera_mode_m_per_n = 0.0;    //!< [m/N], >= 0; 0: no camera model
+  //! The frames measure the die against a fiducial on the table beside it
+  //! (camera_errors.fiducial): z_v = b + noise, the row [0, 0, 1]; the
+  //! camera's motion, drift and the exposure's motion cancel in the frame, so
+  //! no velocity term and no camera mode apply.  Needs bias augmented.
+  bool vision_measures_offset = false;
   bool slip_detection = true;                    //!< CUSUM change detection on b
   double cusum_drift = 0.5;                      //!< CUSUM allowance kappa [innovation sigmas]
   double cusum_threshold = 9.0;                  //!< CUSUM alarm level h [innovation sigmas]
@@ -278,7 +283,9 @@ class MultiRateKalmanFilter {
   Entry& entry(std::int64_t k) { return history_[static_cast<std::size_t>(k % history_len_)]; }
   void predict(Vec& x, Mat& P, double u, double reopen_m2) const;
   //! The vision row for a frame taken dt_s after its tick: [1, dt_s, 1].
-  Vec vision_row(double dt_s) const { return Vec(c_v_(0), dt_s, c_v_(2)); }
+  Vec vision_row(double dt_s) const {
+    return p_.vision_measures_offset ? Vec(0.0, 0.0, 1.0) : Vec(c_v_(0), dt_s, c_v_(2));
+  }
   //! Scalar update; returns the gain.  c is a row of C_e or C_v.
   static Vec scalar_update(Vec& x, Mat& P, const Vec& c, double z, double R);
   void encoder_update(Entry& e);

@@ -32,7 +32,9 @@ struct Capture {
   std::int64_t release_tick = 0;  //!< capture + tau_v (+ jitter)
   int die = 0;                  //!< 0-based die under the camera
   double d_nom_m = 0.0;         //!< its nominal table-frame offset [m]
-  double synthetic_m = 0.0;     //!< synthetic machine: the measured die position [m]
+  double synthetic_m = 0.0;     //!< synthetic machine: the measured die position [m] (world; with
+                                //!< camera_errors.fiducial its place on the table, d_nom + offset,
+                                //!< measured against the mark beside it)
   double roi_center_m = 0.0;    //!< full machine: world x of the ROI centre [m]
   CameraRenderer::FrameSeed frame_seed{};  //!< full machine: the frame's noise (CameraRenderer::render)
 };

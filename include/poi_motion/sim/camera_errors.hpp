@@ -53,6 +53,15 @@ struct CameraErrorParams {
   double calibration_period_m = 300e-6;    //!< its period in the field [m], > 0
   double stamp_offset_s = 0.0;             //!< mid-exposure minus the stamp [s] (exposure / 2: stamped at the trigger)
   double trigger_jitter_s = 0.0;           //!< the capture instant against its stamp, 1 sigma [s], >= 0
+  //! A reference mark (fiducial) on the table beside each die, in the camera's
+  //! view: the camera measures it in the same frame, and the die's position is
+  //! reported relative to it, so the camera's own motion, its drift, the
+  //! exposure's motion and the jitter cancel; the edge errors and the
+  //! calibration's difference between the two field positions do not.  The
+  //! synthetic machine only (the full machine does not render one: refused).
+  bool fiducial = false;
+  double fiducial_offset_m = 110e-6;       //!< its place from the die's nominal centre (field position too) [m]
+  double fiducial_sigma_m = 0.3e-6;        //!< its own per-frame localisation noise [m], >= 0
 
   //! The faithful profile: about 3.5 um (1 sigma) over Scenario 1 (README,
   //! "A faithful camera"): vibration 120 Hz / 5 %, 45 nm/N, floor 0.3 um;
@@ -60,7 +69,7 @@ struct CameraErrorParams {
   //! calibration 0.8 um over a 300 um period, scale 2e-4; stamped at the
   //! trigger of an `exposure_s` exposure, jitter 10 us.
   static CameraErrorParams faithful(double exposure_s);
-  //! True when every source is off (the ideal camera).
+  //! True when every source is off (the ideal camera; a fiducial is not a source).
   bool ideal() const;
   //! Throws ConfigError naming the field (prefixed), the value and the range.
   void validate(const std::string& prefix = "camera_errors") const;
@@ -81,6 +90,9 @@ class CameraErrors {
   //! Real-time safe.  The error in that frame [m], added to the true position
   //! of die `die` (0-based), which sits `x_field_m` from the optical axis.
   double die_error_m(int die, double x_field_m) const;
+  //! Real-time safe.  The error in that frame of the fiducial measurement [m],
+  //! the mark sitting `x_field_m` from the optical axis (0 without a fiducial).
+  double fiducial_error_m(double x_field_m) const;
   //! begin_frame then die_error_m.
   double frame_error_m(int die, double x_field_m, double velocity_m_per_s) {
     begin_frame(velocity_m_per_s);
@@ -105,7 +117,9 @@ class CameraErrors {
   double floor_input_sigma_m_ = 0.0;             //!< the per-period floor input giving vibration_floor_m at rest
   double drift_m_ = 0.0;
   double calibration_phase_ = 0.0;
-  double frame_common_m_ = 0.0;  //!< this frame's per-frame and exposure terms
+  double frame_edge_m_ = 0.0;    //!< this frame's per-frame edge term (the die's)
+  double frame_motion_m_ = 0.0;  //!< this frame's exposure and jitter terms (the scene's, common)
+  double frame_fiducial_m_ = 0.0;  //!< this frame's fiducial noise
   std::vector<double> edge_;
   Rng rng_;
 };
