@@ -111,8 +111,12 @@ class LiveGraph:
         self.done = None
         rospy.Subscriber("/diagnostics", DiagnosticArray, self._on_diag, queue_size=1000)
         if with_truth:
-            from poi_motion.msg import SimTruth
+            from poi_motion.msg import SimTruth, TrialSummary
             rospy.Subscriber("/sim/truth", SimTruth, self._on_truth, queue_size=100000)
+            # A listener of the summaries: a launch with summary_listeners:=1
+            # holds its first tick until we are connected (a wall-clock run of
+            # 2 s could otherwise be over before our subscriptions were).
+            rospy.Subscriber("/sim/trial_summary", TrialSummary, lambda m: None, queue_size=100)
 
     def _on_diag(self, arr):
         with self.lock:

@@ -200,7 +200,8 @@ class AttackLifecycle(unittest.TestCase):
         sc = scenario or os.path.join(HERE, "config", "attack_kill_dies.yaml" if machine == "synthetic"
                                       else "many_dies.yaml")
         a = ["scenario:=" + sc, "machine:=" + machine, "nodelets:=%s" % str(nodelets).lower(),
-             "sim_time:=%s" % str(mode == LOCK).lower(), "ack_timeout_s:=0.5"]
+             "sim_time:=%s" % str(mode == LOCK).lower(), "ack_timeout_s:=0.5",
+             "summary_listeners:=1"]  # the run waits for this checker's subscriptions (LiveGraph)
         if mode == LOCK:
             a.append("max_real_time_factor:=1")
         if record:

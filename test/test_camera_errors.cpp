@@ -38,6 +38,26 @@ double rms(const std::vector<double>& x) {
   return std::sqrt(s / static_cast<double>(x.size()));
 }
 
+//! Runs the machine through the scenario with a 20 N, 30 Hz force, the
+//! camera at the origin, and hands every captured frame to on_frame; returns
+//! how many there were.
+template <class OnFrame>
+int drive_and_capture(SimulatedMachine& m, const Scenario& sc, OnFrame on_frame) {
+  cv::Mat frame;
+  int frames = 0;
+  for (std::int64_t k = 0; k < sc.total_ticks(); ++k) {
+    m.begin_tick(k);
+    const Capture c = m.capture(0.0, frame);
+    if (c.captured) {
+      on_frame(c);
+      ++frames;
+    }
+    m.encoder();
+    m.apply_force(20.0 * std::sin(2.0 * M_PI * 30.0 * m.time_s()));
+  }
+  return frames;
+}
+
 //! Only the given source on.
 CameraErrorParams none() {
   CameraErrorParams p;  // the defaults are the ideal camera
@@ -242,19 +262,10 @@ TEST(CameraErrors, TheMachineAddsThemToWhatItMeasures) {
   Scenario sc = parse_scenario("dies: {offsets_um: [20, 15, 10]}\ncamera_errors: {profile: faithful}\n"
                                "sensors: {sigma_vision_um: 0.000001}\n");
   SimulatedMachine m(sc, 4);
-  cv::Mat frame;
-  int frames = 0;
-  for (std::int64_t k = 0; k < sc.total_ticks(); ++k) {
-    m.begin_tick(k);
-    const Capture c = m.capture(0.0, frame);
-    if (c.captured) {
-      const double truth = m.die_position_m(c.die, m.time_s());
-      EXPECT_NEAR(c.synthetic_m - truth, m.camera_errors().die_error_m(c.die, truth), 1e-11);
-      ++frames;
-    }
-    m.encoder();
-    m.apply_force(20.0 * std::sin(2.0 * M_PI * 30.0 * m.time_s()));
-  }
+  const int frames = drive_and_capture(m, sc, [&](const Capture& c) {
+    const double truth = m.die_position_m(c.die, m.time_s());
+    EXPECT_NEAR(c.synthetic_m - truth, m.camera_errors().die_error_m(c.die, truth), 1e-11);
+  });
   EXPECT_GT(frames, 100);
   // Ideal: the golden runs are unchanged (run_closed_loop with and without the section).
   const Scenario a = load_scenario(kConfig + "scenario1_hv1.yaml");
@@ -409,27 +420,18 @@ TEST(CameraErrors, TheFiducialCancelsWhatMovesTheWholeImage) {
                                "sensors: {sigma_vision_um: 0.000001}\n");
   EXPECT_TRUE(sc.estimator.vision_measures_offset);
   SimulatedMachine m(sc, 4);
-  cv::Mat frame;
-  int frames = 0;
-  for (std::int64_t k = 0; k < sc.total_ticks(); ++k) {
-    m.begin_tick(k);
-    const Capture c = m.capture(0.0, frame);
-    if (c.captured) {
-      const double truth = m.die_position_m(c.die, m.time_s());
-      const double mark = m.table_position_m() + c.d_nom_m + sc.camera_errors.fiducial_offset_m;
-      const CameraErrors& e = m.camera_errors();
-      // The report is the die's place on the table (d_nom + its offset) as the
-      // mark says it, off by the die's errors less the mark's.
-      const double on_table = truth - m.table_position_m();
-      EXPECT_NEAR(c.synthetic_m - on_table, e.die_error_m(c.die, truth) - e.fiducial_error_m(mark), 1e-11);
-      // ... which hold no vibration nor drift: the edge, its frame noise, the
-      // calibration's two places and the mark's own noise only.
-      EXPECT_LT(std::fabs(c.synthetic_m - on_table - e.edge_m(c.die)), 4e-6);
-      ++frames;
-    }
-    m.encoder();
-    m.apply_force(20.0 * std::sin(2.0 * M_PI * 30.0 * m.time_s()));
-  }
+  const int frames = drive_and_capture(m, sc, [&](const Capture& c) {
+    const double truth = m.die_position_m(c.die, m.time_s());
+    const double mark = m.table_position_m() + c.d_nom_m + sc.camera_errors.fiducial_offset_m;
+    const CameraErrors& e = m.camera_errors();
+    // The report is the die's place on the table (d_nom + its offset) as the
+    // mark says it, off by the die's errors less the mark's ...
+    const double on_table = truth - m.table_position_m();
+    EXPECT_NEAR(c.synthetic_m - on_table, e.die_error_m(c.die, truth) - e.fiducial_error_m(mark), 1e-11);
+    // ... which hold no vibration nor drift: the edge, its frame noise, the
+    // calibration's two places and the mark's own noise only.
+    EXPECT_LT(std::fabs(c.synthetic_m - on_table - e.edge_m(c.die)), 4e-6);
+  });
   EXPECT_GT(frames, 100);
   // Refused where it is not built, and without a filter state for the offset.
   const auto error_of = [](const std::string& yaml) {
