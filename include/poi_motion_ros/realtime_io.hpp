@@ -44,6 +44,20 @@ struct IoGrant {
   std::string notes;  //!< why not (empty when granted, or when not asked: priority 0)
 };
 
+//! What an io thread got, set once by the thread itself, read by anyone.
+class IoGrantSlot {
+ public:
+  //! On the io thread, first: names it (15 characters at most) and asks for
+  //! SCHED_FIFO `priority` (0: normal scheduling).
+  void set_on_this_thread(int priority, const std::string& thread_name);
+  //! Waits (up to 1 s) for the thread to have set its scheduling, then says what it got.
+  IoGrant wait() const;
+
+ private:
+  std::atomic<bool> known_{false};
+  IoGrant grant_;
+};
+
 //! A thread of its own that runs one callback queue, at SCHED_FIFO
 //! `priority` when the process may (0: normal scheduling), in place of a
 //! ros::AsyncSpinner.  Stops and joins in the destructor.
@@ -54,13 +68,12 @@ class RealtimeSpinner {
   RealtimeSpinner(const RealtimeSpinner&) = delete;
   RealtimeSpinner& operator=(const RealtimeSpinner&) = delete;
   //! Waits (up to 1 s) for the thread to have set its scheduling, then says what it got.
-  IoGrant grant() const;
+  IoGrant grant() const { return grant_.wait(); }
 
  private:
   ros::CallbackQueue* queue_;
   std::atomic<bool> quit_{false};
-  std::atomic<bool> known_{false};
-  IoGrant grant_;
+  IoGrantSlot grant_;
   std::thread thread_;
 };
 
@@ -86,11 +99,7 @@ class RealtimeOutbox {
       : q_(capacity), publish_(std::move(publish)) {
     sem_init(&wake_, 0, 0);
     thread_ = std::thread([this, priority, thread_name] {
-      pthread_setname_np(pthread_self(), thread_name.substr(0, 15).c_str());
-      IoGrant g;
-      g.fifo = poi_motion::set_current_thread_fifo(priority, &g.notes);
-      grant_ = g;
-      known_.store(true, std::memory_order_release);
+      grant_.set_on_this_thread(priority, thread_name);
       T v;
       while (true) {
         while (sem_wait(&wake_) != 0 && errno == EINTR) {
@@ -116,20 +125,14 @@ class RealtimeOutbox {
   }
   std::uint64_t dropped() const { return q_.dropped(); }
   //! Waits (up to 1 s) for the thread to have set its scheduling.
-  IoGrant grant() const {
-    for (int i = 0; i < 200 && !known_.load(std::memory_order_acquire); ++i) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(5));
-    }
-    return known_.load(std::memory_order_acquire) ? grant_ : IoGrant{false, "thread not started"};
-  }
+  IoGrant grant() const { return grant_.wait(); }
 
  private:
   poi_motion::SpscQueue<T> q_;
   std::function<void(const T&)> publish_;
   sem_t wake_;
   std::atomic<bool> quit_{false};
-  std::atomic<bool> known_{false};
-  IoGrant grant_;
+  IoGrantSlot grant_;
   std::thread thread_;
 };
 

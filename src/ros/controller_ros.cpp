@@ -539,13 +539,23 @@ double ControllerRos::step(std::uint64_t k, double z_encoder_m) {
 // ---------------------------------------------------------------------------
 // The outputs.
 
-void ControllerRos::publish_outputs(const TickSnapshot& s) {
+namespace {
+
+//! The command answering encoder tick `tick`.
+poi_motion::ForceCommand::Ptr make_command(const ros::Time& stamp, std::uint64_t tick, double force_n, double roi_m) {
   auto cmd = boost::make_shared<poi_motion::ForceCommand>();
-  cmd->header.stamp = s.stamp;
+  cmd->header.stamp = stamp;
   cmd->header.frame_id = "table";
-  cmd->tick = s.encoder_tick;
-  cmd->force_n = s.force_n;
-  cmd->camera_roi_m = s.roi_m;
+  cmd->tick = tick;
+  cmd->force_n = force_n;
+  cmd->camera_roi_m = roi_m;
+  return cmd;
+}
+
+}  // namespace
+
+void ControllerRos::publish_outputs(const TickSnapshot& s) {
+  auto cmd = make_command(s.stamp, s.encoder_tick, s.force_n, s.roi_m);
   // No job yet (~job goal): nothing to command.  Wall-clock mode: each
   // encoder sample is answered once; a period without a new one sends no
   // command (the drive holds the last).
@@ -784,13 +794,7 @@ void ControllerRos::start_realtime(const ros::NodeHandle& pnh) {
       1024, io_priority_, "poi_ctl_cmd", [this](const CommandOut& c) {
         guard_callback("controller", "command publisher", &callback_errors_, [&] {
           if (!command_advertised_.load(std::memory_order_acquire)) return;  // no job yet (~job goal)
-          auto cmd = boost::make_shared<poi_motion::ForceCommand>();
-          cmd->header.stamp = c.stamp;
-          cmd->header.frame_id = "table";
-          cmd->tick = c.tick;
-          cmd->force_n = c.force_n;
-          cmd->camera_roi_m = c.roi_m;
-          force_pub_.publish(cmd);
+          force_pub_.publish(make_command(c.stamp, c.tick, c.force_n, c.roi_m));
         });
       });
   sem_init(&publisher_wake_, 0, 0);
@@ -844,7 +848,7 @@ bool ControllerRos::loop_tick(std::uint64_t period, double lateness_s) {
   const std::uint64_t jump_window = static_cast<std::uint64_t>(ctl_.params().supervisor.max_encoder_gap_ticks);
   constexpr int kMaxTicksPerPeriod = 256;  // a catch-up is spread over periods beyond this
   int ran = 0;
-  bool answer = false;
+  bool answer = false, repeat = false;
   std::uint64_t answer_tick = 0;
   EncoderIn e{};
   while (ran < kMaxTicksPerPeriod && encoder_q_->pop(e)) {
@@ -868,9 +872,8 @@ bool ControllerRos::loop_tick(std::uint64_t period, double lateness_s) {
         // the same answer again.
         if (e.tick == loop_rx_tick_) loop_rx_period_ = period;  // the machine is still there
         encoder_repeats_.fetch_add(1, std::memory_order_relaxed);
-        answer = true;
+        answer = repeat = true;  // sent again even though it went out before
         answer_tick = e.tick;
-        loop_pushed_ = false;  // sent again even though it went out before
       } else if (e.tick + kStampRing > loop_next_tick_ && e.tick > loop_last_encoder_tick_ &&
                  (!loop_pushed_ || e.tick > loop_pushed_tick_)) {
         // Its tick ran without it: answered with what that tick produced.
@@ -914,7 +917,7 @@ bool ControllerRos::loop_tick(std::uint64_t period, double lateness_s) {
       loop_run_tick(false, e);
     }
   }
-  if (answer && (!loop_pushed_ || answer_tick > loop_pushed_tick_)) {
+  if (answer && (repeat || !loop_pushed_ || answer_tick > loop_pushed_tick_)) {
     const CommandOut& c = loop_commands_[answer_tick % kStampRing];
     if (c.tick == answer_tick) {
       command_outbox_->push(c);  // full: counted

@@ -12,11 +12,7 @@ namespace poi_motion_ros {
 RealtimeSpinner::RealtimeSpinner(ros::CallbackQueue* queue, int priority, const std::string& thread_name)
     : queue_(queue) {
   thread_ = std::thread([this, priority, thread_name] {
-    pthread_setname_np(pthread_self(), thread_name.substr(0, 15).c_str());
-    IoGrant g;
-    g.fifo = poi_motion::set_current_thread_fifo(priority, &g.notes);
-    grant_ = g;
-    known_.store(true, std::memory_order_release);
+    grant_.set_on_this_thread(priority, thread_name);
     // callAvailable waits up to the timeout for a first callback, then runs
     // all that are queued: the quit flag is seen within 10 ms.
     while (!quit_.load(std::memory_order_acquire)) queue_->callAvailable(ros::WallDuration(0.01));
@@ -28,7 +24,15 @@ RealtimeSpinner::~RealtimeSpinner() {
   if (thread_.joinable()) thread_.join();
 }
 
-IoGrant RealtimeSpinner::grant() const {
+void IoGrantSlot::set_on_this_thread(int priority, const std::string& thread_name) {
+  pthread_setname_np(pthread_self(), thread_name.substr(0, 15).c_str());
+  IoGrant g;
+  g.fifo = poi_motion::set_current_thread_fifo(priority, &g.notes);
+  grant_ = g;
+  known_.store(true, std::memory_order_release);
+}
+
+IoGrant IoGrantSlot::wait() const {
   for (int i = 0; i < 200 && !known_.load(std::memory_order_acquire); ++i) {
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
