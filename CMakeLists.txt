@@ -88,6 +88,7 @@ add_library(poi_motion_sim
   src/experiment/simulated_hardware.cpp
   src/experiment/flexible_trial.cpp
   src/experiment/slip_study.cpp
+  src/experiment/camera_study.cpp
   src/io/mat_file.cpp
 )
 add_library(poi_motion::sim ALIAS poi_motion_sim)
@@ -155,11 +156,16 @@ add_executable(poi_slip_study src/apps/poi_slip_study.cpp)
 target_link_libraries(poi_slip_study PRIVATE poi_motion::sim)
 target_compile_options(poi_slip_study PRIVATE ${POI_MOTION_WARNINGS})
 set_target_properties(poi_slip_study PROPERTIES INSTALL_RPATH "$ORIGIN/..")
+# The estimators under the faithful camera, with the oracle's floor (issue 14).
+add_executable(poi_camera_study src/apps/poi_camera_study.cpp)
+target_link_libraries(poi_camera_study PRIVATE poi_motion::sim)
+target_compile_options(poi_camera_study PRIVATE ${POI_MOTION_WARNINGS})
+set_target_properties(poi_camera_study PROPERTIES INSTALL_RPATH "$ORIGIN/..")
 
 install(TARGETS poi_motion_core poi_motion_sim
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION})
-install(TARGETS poi_run poi_slip_study poi_rt_loop RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+install(TARGETS poi_run poi_slip_study poi_camera_study poi_rt_loop RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 install(DIRECTORY include/poi_motion/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
 install(DIRECTORY config/ DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION}/config)
 
@@ -189,6 +195,7 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
   poi_add_gtest(test_scenario test/test_scenario.cpp)
   poi_add_gtest(test_closed_loop test/test_closed_loop.cpp)
   poi_add_gtest(test_slip_study test/test_slip_study.cpp)
+  poi_add_gtest(test_camera_study test/test_camera_study.cpp)
   poi_add_gtest(test_realtime test/test_realtime.cpp)
   poi_add_gtest(test_hardware_interface test/test_hardware_interface.cpp)
   poi_add_gtest(test_tick_allocations test/test_tick_allocations.cpp)

@@ -646,3 +646,63 @@ TEST(MultiRateKf, ValidateNamesTheField) {
   p.history_s = 1e-4;
   EXPECT_THROW(p.validate(), ConfigError);
 }
+
+// GIVEN a field calibration residual modelled as a walk of the offset over
+// the distance travelled (estimator.field_random_walk_um_per_sqrt_mm) WHEN
+// the table moves with no frame THEN the offset's variance grows by
+// walk^2 |v_hat| h every tick, v_hat the velocity the filter held, and by
+// nothing at rest.
+TEST(MultiRateKf, TheFieldWalkGrowsTheOffsetWithTheDistanceTravelled) {
+  EstimatorParams p = base_params();
+  p.field_random_walk_m_per_sqrt_m = 8e-5;
+  MultiRateKalmanFilter f(p);
+  const double v = 0.04, damping = p.plant.damping_n_s_per_m;
+  f.tick(0.0, 0.0);
+  const double P0 = f.covariance()(2, 2);
+  double expected = P0;
+  for (int k = 1; k <= 400; ++k) {
+    expected += p.field_random_walk_m_per_sqrt_m * p.field_random_walk_m_per_sqrt_m * std::fabs(f.state()(1)) * kH;
+    f.tick(damping * v, v * k * kH);
+  }
+  EXPECT_NEAR(f.covariance()(2, 2), expected, 1e-9 * expected);
+  EXPECT_GT(expected - P0, 0.5 * 6.4e-9 * v * 400 * kH);  // most of the 2 mm travelled at the end's speed
+  // At rest the walk stops.
+  MultiRateKalmanFilter rest(p);
+  for (int k = 0; k <= 400; ++k) rest.tick(0.0, 0.0);
+  EXPECT_NEAR(rest.covariance()(2, 2), P0, 1e-6 * P0);
+}
+
+// GIVEN the trigger's jitter (estimator.vision_jitter_us) WHEN a frame is
+// taken while the table moves THEN its innovation variance is larger by
+// (jitter v_s)^2, v_s the velocity at its capture tick, and the filter keeps
+// that R for the frame when it re-runs the history.
+TEST(MultiRateKf, TheTriggerJitterAddsTheVelocityTermToTheFramesVariance) {
+  EstimatorParams p = base_params();
+  p.tau_vision_s = 0.5e-3;
+  EstimatorParams pj = p;
+  pj.vision_jitter_s = 10e-6;
+  MultiRateKalmanFilter f(p), fj(pj);
+  const double v = 0.04, damping = p.plant.damping_n_s_per_m;
+  double v_s = 0.0;
+  const int s = 200;
+  for (int k = 0; k <= s + 4; ++k) {
+    if (k == s + 4) {
+      f.push_vision({s * kH, v * s * kH + 1e-6});
+      fj.push_vision({s * kH, v * s * kH + 1e-6});
+    }
+    f.tick(k > 0 ? damping * v : 0.0, v * k * kH);
+    fj.tick(k > 0 ? damping * v : 0.0, v * k * kH);
+    if (k == s) v_s = fj.state()(1);
+  }
+  ASSERT_EQ(fj.diagnostics().frames_fused, 1u);
+  const double extra = fj.last_vision_outcome().innovation_var_m2 - f.last_vision_outcome().innovation_var_m2;
+  EXPECT_NEAR(extra, std::pow(10e-6 * v_s, 2), 1e-6 * std::pow(10e-6 * v_s, 2));
+  EXPECT_GT(v_s, 0.9 * v);
+  // Less weight on the frame: the offset moves less.
+  EXPECT_LT(std::fabs(fj.poi_offset_m()), std::fabs(f.poi_offset_m()));
+  pj.vision_jitter_s = -1e-6;
+  EXPECT_THROW(pj.validate(), ConfigError);
+  pj.vision_jitter_s = 0.0;
+  pj.field_random_walk_m_per_sqrt_m = NAN;
+  EXPECT_THROW(pj.validate(), ConfigError);
+}

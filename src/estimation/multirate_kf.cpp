@@ -97,6 +97,8 @@ void EstimatorParams::validate(const std::string& prefix) const {
   require(std::isfinite(camera_mode_damping) && camera_mode_damping > 0.0 && camera_mode_damping < 1.0,
           p + "camera_mode_damping", camera_mode_damping, "must lie in (0, 1)");
   require_in_range(p + "camera_mode_m_per_n", camera_mode_m_per_n, 0.0, 1e-3);
+  require_in_range(p + "field_random_walk_m_per_sqrt_m", field_random_walk_m_per_sqrt_m, 0.0, 1.0);
+  require_in_range(p + "vision_jitter_s", vision_jitter_s, 0.0, 1e-2);
   require(!vision_measures_offset || bias == BiasHandling::kAugmented, p + "vision_measures_offset", 1.0,
           "needs bias 'augmented' (frames against a fiducial measure the die's offset, a state of the filter)");
   if (history_s > 0.0) {
@@ -129,12 +131,14 @@ std::string EstimatorParams::to_string() const {
                 "sigma_encoder_m=%.17g sigma_vision_m=%.17g sigma_force_n=%.17g "
                 "initial_bias_sigma_m=%.17g die_change_sigma_m=%.17g gating=%d gate_probability=%.17g "
                 "slip_detection=%d bias_random_walk_m_per_sqrt_s=%.17g threshold_m=%.17g history_ticks=%d "
-                "encoder_gate_m=%.17g vision_stamp_offset_s=%.17g camera_mode_m_per_n=%.17g vision_measures_offset=%d",
+                "encoder_gate_m=%.17g vision_stamp_offset_s=%.17g camera_mode_m_per_n=%.17g vision_measures_offset=%d "
+                "field_random_walk_m_per_sqrt_m=%.17g vision_jitter_s=%.17g",
                 poi_motion::to_string(fusion), poi_motion::to_string(bias), h_encoder_s, h_vision_s,
                 tau_vision_s, sigma_encoder_m, sigma_vision_m, sigma_force_n, initial_bias_sigma_m,
                 die_change_sigma_m, gating ? 1 : 0, gate_probability, slip_detection ? 1 : 0,
                 bias_random_walk_m_per_sqrt_s, threshold_used_m(), history_ticks(), encoder_gate_m,
-                vision_stamp_offset_s, camera_mode_m_per_n, vision_measures_offset ? 1 : 0);
+                vision_stamp_offset_s, camera_mode_m_per_n, vision_measures_offset ? 1 : 0,
+                field_random_walk_m_per_sqrt_m, vision_jitter_s);
   return buf;
 }
 
@@ -294,6 +298,11 @@ void MultiRateKalmanFilter::tick(double u_prev_n, double z_encoder_m) {
     reset_change_detector();
   }
   if (!std::isfinite(u_prev_n)) u_prev_n = 0.0;  // a bad input must not poison the state
+  // The field calibration's walk over the distance travelled in the period.
+  if (bias_modelled() && p_.field_random_walk_m_per_sqrt_m > 0.0 && k_ > 0) {
+    reopen += p_.field_random_walk_m_per_sqrt_m * p_.field_random_walk_m_per_sqrt_m * std::fabs(x_(1)) *
+              p_.h_encoder_s;
+  }
   if (k_ == 0) {
     P_(2, 2) += reopen;
   } else {
@@ -422,7 +431,12 @@ void MultiRateKalmanFilter::process_vision(const VisionSample& s, bool threshold
 
   const Vec c = vision_row(dt_v);
   const Vec PsCt = es.P_enc * c;
-  const double S = c.dot(PsCt) + R_v_;
+  double R = R_v_;
+  if (p_.vision_jitter_s > 0.0 && !p_.vision_measures_offset) {
+    const double v = es.x_enc(1) + es.cam(1);
+    R += (p_.vision_jitter_s * v) * (p_.vision_jitter_s * v);
+  }
+  const double S = c.dot(PsCt) + R;
   const double nu = s.position_m - c.dot(es.x_enc);
   out.innovation_m = nu;
   out.innovation_var_m2 = S;
@@ -434,11 +448,12 @@ void MultiRateKalmanFilter::process_vision(const VisionSample& s, bool threshold
     out.gain = fuse_larsen(st, nu, S, PsCt);
   } else {
     out.gain = c_v_.dot(PsCt) / S;  // the gain at the capture instant (on the POI, C_v)
-    fuse_repropagate(st, s.position_m, dt_v);
+    fuse_repropagate(st, s.position_m, dt_v, R);
   }
   diag_.gain_sum += out.gain;
   es.z_v = s.position_m;
   es.dt_v = dt_v;
+  es.r_v = R;
   last_fusion_arrival_tick_ = k_;
   ++diag_.frames_fused;
   diag_.nis_sum += out.nis;
@@ -460,11 +475,11 @@ double MultiRateKalmanFilter::fuse_larsen(std::int64_t s, double nu, double S, c
   return c_v_.dot(Kstar);
 }
 
-void MultiRateKalmanFilter::fuse_repropagate(std::int64_t s, double z, double dt_s) {
+void MultiRateKalmanFilter::fuse_repropagate(std::int64_t s, double z, double dt_s, double R) {
   Entry& es = entry(s);
   Vec x = es.x_enc;
   Mat P = es.P_enc;
-  scalar_update(x, P, vision_row(dt_s), z, R_v_);
+  scalar_update(x, P, vision_row(dt_s), z, R);
   for (std::int64_t j = s + 1; j <= k_; ++j) {
     Entry& ej = entry(j);
     predict(x, P, ej.u_in, ej.reopen_m2);
@@ -475,7 +490,7 @@ void MultiRateKalmanFilter::fuse_repropagate(std::int64_t s, double z, double dt
     }
     ej.x_enc = x;
     ej.P_enc = P;
-    if (std::isfinite(ej.z_v)) scalar_update(x, P, vision_row(ej.dt_v), ej.z_v, R_v_);
+    if (std::isfinite(ej.z_v)) scalar_update(x, P, vision_row(ej.dt_v), ej.z_v, ej.r_v);
   }
   x_ = x;
   P_ = P;

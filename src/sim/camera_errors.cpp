@@ -53,6 +53,15 @@ void CameraErrorParams::validate(const std::string& prefix) const {
   require_in_range(p + "fiducial_sigma_m", fiducial_sigma_m, 0.0, 1e-3);
 }
 
+Eigen::Matrix2d mode_stationary_covariance(const Eigen::Matrix2d& F, const Eigen::Vector2d& G) {
+  Eigen::Matrix2d P = G * G.transpose(), Fk = F;
+  for (int i = 0; i < 60; ++i) {
+    P += Fk * P * Fk.transpose();
+    Fk = Fk * Fk;
+  }
+  return P;
+}
+
 CameraErrors::CameraErrors(const CameraErrorParams& params, double h_s, std::size_t dies, std::uint64_t seed)
     : p_(params), ideal_(params.ideal() && !params.fiducial), h_s_(h_s), rng_(derive_seed(seed, 6)) {
   p_.validate();
@@ -66,11 +75,7 @@ CameraErrors::CameraErrors(const CameraErrorParams& params, double h_s, std::siz
   // deviation of c is vibration_floor_m (the discrete Lyapunov equation
   // P = F P F' + G G', by doubling).
   if (p_.vibration_floor_m > 0.0) {
-    Eigen::Matrix2d P = G_ * G_.transpose(), Fk = F_;
-    for (int i = 0; i < 60; ++i) {
-      P += Fk * P * Fk.transpose();
-      Fk = Fk * Fk;
-    }
+    const Eigen::Matrix2d P = mode_stationary_covariance(F_, G_);
     floor_input_sigma_m_ = p_.vibration_floor_m / std::sqrt(P(0, 0));
     // Start in the stationary state, not at rest.
     const Eigen::LLT<Eigen::Matrix2d> llt(P * floor_input_sigma_m_ * floor_input_sigma_m_);

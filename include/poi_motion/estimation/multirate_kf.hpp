@@ -113,6 +113,17 @@ struct EstimatorParams {
   double camera_mode_hz = 120.0;       //!< (0, 1e4]
   double camera_mode_damping = 0.05;   //!< (0, 1)
   double camera_mode_m_per_n = 0.0;    //!< [m/N], >= 0; 0: no camera model
+  //! A camera's field calibration residual, not known to the filter: what a
+  //! frame reads off as the die's offset changes as the die crosses the
+  //! field.  Modelled as a random walk of the offset in the distance the
+  //! table travels: variance field_random_walk^2 |v| h per tick (v the
+  //! estimated velocity).  At rest it adds nothing, so what the filter then
+  //! averages is the offset plus the residual where the die stops.  0: off.
+  double field_random_walk_m_per_sqrt_m = 0.0;  //!< [m/sqrt(m)], [0, 1]
+  //! The trigger's jitter against the stamp, 1 sigma [s]: a frame's error
+  //! grows by (v + c') times it (the table's and the modelled camera's
+  //! velocity at the frame), so the frame's R_v is R_v + (jitter (v + c'))^2.
+  double vision_jitter_s = 0.0;                 //!< [s], [0, 1e-2]
   //! The frames measure the die against a fiducial on the table beside it
   //! (camera_errors.fiducial): z_v = b + noise, the row [0, 0, 1]; the
   //! camera's motion, drift and the exposure's motion cancel in the frame, so
@@ -277,6 +288,7 @@ class MultiRateKalmanFilter {
     Mat P_enc = Mat::Zero();
     double z_v = 0.0;           //!< vision sample captured at k and fused (NaN if none)
     double dt_v = 0.0;          //!< its mid-exposure minus k h [s] (the row's velocity term)
+    double r_v = 0.0;           //!< its R_v [m^2] (with the jitter's term)
     Eigen::Vector2d cam = Eigen::Vector2d::Zero();  //!< the modelled camera (displacement, velocity) at k
   };
 
@@ -292,7 +304,7 @@ class MultiRateKalmanFilter {
   void process_vision(const VisionSample& s, bool threshold_fired);
   //! Returns C_v K*, the frame's weight on the POI estimate.
   double fuse_larsen(std::int64_t s, double z, double S, const Vec& PsCt);  // (PsCt: P_s c^T of the frame's row)
-  void fuse_repropagate(std::int64_t s, double z, double dt_s);
+  void fuse_repropagate(std::int64_t s, double z, double dt_s, double R);
   //! Returns true on an alarm (and schedules the re-open).
   bool update_change_detector(double nu, double S);
   //! Algorithm 4 on a frame that arrived this tick; true if it fired.
