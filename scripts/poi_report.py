@@ -779,6 +779,83 @@ def fig_offset(F, sets, geo):
     return True
 
 
+def fig_camera(F, results, notes):
+    """The faithful camera (poi_camera_study --sources-csv / --csv): the vision
+    error source by source over one run with its spectrum, and the modelled
+    filter's estimate with its band through one die."""
+    src = os.path.join(results, "camera_sources.csv")
+    ser = os.path.join(results, "series_faithful.csv")
+    if not os.path.exists(src):
+        notes.append("camera_sources.csv not found (poi_camera_study --sources-csv): no faithful-camera figures.")
+        return False
+    plt = F.plt
+    d = np.genfromtxt(src, delimiter=",", names=True)
+    names = [("vibration_m", "bridge vibration"), ("edge_m", "edges (per die + per frame)"),
+             ("drift_m", "thermal drift"), ("calibration_m", "calibration residual"),
+             ("exposure_m", "exposure and trigger jitter"), ("total_m", "total")]
+    t = d["t_s"]
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 1e-3
+    fig, axes = plt.subplots(len(names), 2, figsize=(12.0, 1.7 * len(names)), squeeze=False,
+                             gridspec_kw={"width_ratios": [2.2, 1.0]})
+    for r, (col, label) in enumerate(names):
+        y = d[col] * UM
+        ax = axes[r][0]
+        ax.plot(t * MS, y, color="C%d" % r, linewidth=0.8)
+        ax.set_ylabel("µm")
+        ax.set_title("%s: σ %.2f µm over the run" % (label, float(np.std(y))), loc="left")
+        for k in range(1, int(np.max(d["die"])) if len(d) else 0):
+            i = np.argmax(d["die"] > k)
+            ax.axvline(t[i] * MS, color="0.6", linewidth=0.6, linestyle="--")
+        axs = axes[r][1]
+        yy = (y - np.mean(y)) * np.hanning(len(y))
+        spec = np.abs(np.fft.rfft(yy)) ** 2 * 2.0 * dt / max(1.0, np.sum(np.hanning(len(y)) ** 2))
+        f = np.fft.rfftfreq(len(y), dt)
+        axs.semilogy(f[1:], spec[1:] + 1e-30, color="C%d" % r, linewidth=0.8)
+        axs.set_ylabel("µm²/Hz")
+        if len(f) > 2:
+            pk = 1 + int(np.argmax(spec[1:]))
+            axs.set_title("peak %.0f Hz" % f[pk], loc="left")
+    axes[-1][0].set_xlabel("time [ms]")
+    axes[-1][1].set_xlabel("frequency [Hz]")
+    fig.tight_layout()
+    F.save(fig, "camera_sources", "Faithful camera: the vision error by source",
+           "The error of every frame of one run (Scenario file, faithful camera_errors, the modelled filter's run, "
+           "seed 1), source by source, and each one's periodogram (Hann window, one-sided). The bridge's mode rings "
+           "at 120 Hz after every move; edges and drift are constant over a die, which no filter can average away.")
+    if not os.path.exists(ser):
+        return True
+    s = np.genfromtxt(ser, delimiter=",", names=True)
+    die = 3 if np.max(s["die"]) >= 3 else int(np.max(s["die"]))
+    m = s["die"] == die
+    tt = s["t_s"][m] * MS
+    zt, zh = s["z_true_m"][m] * UM, s["z_hat_m"][m] * UM
+    sg = s["offset_sigma_m"][m] * UM
+    fig, (a0, a1) = plt.subplots(2, 1, figsize=(10.0, 6.0), sharex=True)
+    a0.plot(tt, zt, color="k", linewidth=0.9, label="true die position")
+    a0.fill_between(tt, zh - 2 * sg, zh + 2 * sg, color="C3", alpha=0.2, label="±2σ (offset) predicted")
+    a0.plot(tt, zh, color="C3", label="estimate (modelled filter)")
+    v = s["vision_m"][m] * UM
+    cap = s["vision_capture_s"][m] * MS
+    ok = np.isfinite(v)
+    a0.plot(cap[ok], v[ok], ".", color="C0", ms=3, label="frames (at capture)")
+    a0.set_ylabel("position [µm]")
+    a0.set_title("die %d through the faithful camera" % die, loc="left")
+    a0.legend(loc="lower right")
+    err = zh - zt
+    a1.fill_between(tt, -2 * sg, 2 * sg, color="C3", alpha=0.2, label="±2σ predicted")
+    a1.plot(tt, err, color="C3", linewidth=0.9, label="estimate − true")
+    a1.set_ylim(-max(8.0, 4 * float(np.nanmedian(sg))), max(8.0, 4 * float(np.nanmedian(sg))))
+    a1.set_ylabel("error [µm]")
+    a1.set_xlabel("time [ms]")
+    a1.legend(loc="upper right")
+    fig.tight_layout()
+    F.save(fig, "camera_estimate", "Faithful camera: the estimate through one die",
+           "The modelled filter (exposure term, bridge mode, drift walk, jitter, field walk) on the faithful "
+           "camera: the estimate with its predicted band, the frames, and the error. What is left at the end is "
+           "the die's constant error (edges, drift), which the band cannot know.")
+    return True
+
+
 def fig_force(F, sets):
     plt = F.plt
     if not all("u_n" in s.cols and "ff_n" in s.cols for s in sets):
@@ -1270,6 +1347,7 @@ def build(args):
     fig_offset(F, sets, geo)
     fig_force(F, sets)
     fig_machines(F, sets, geo)
+    fig_camera(F, results, notes)
     if not fig_ilc_theta(F, metrics) and metrics:
         notes.append("metrics.json carries no basis-ILC θ per iteration (poi_run does not write it): "
                      "no θ figure for the first seed's ILC.")

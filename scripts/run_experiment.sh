@@ -18,6 +18,10 @@ run="$POI_REPO/install/poi_motion/lib/poi_motion/poi_run"
 # The same scenario on the synthetic and on the full simulated machine.
 "$run" "$scenario" --machine both --seeds 200 --csv "$out/series_full.csv" "$@" | tee "$out/machines.txt"
 "$run" "$scenario" --machine both --seeds 200 --json "$@" > "$out/machines.json"
+# The estimators under the faithful camera with the oracle's floor (issue 14);
+# one run's vision error by source and its estimate, for the report.
+"$POI_REPO/install/poi_motion/lib/poi_motion/poi_camera_study" "$scenario" --seeds 200 \
+  --sources-csv "$out/camera_sources.csv" --csv "$out/series_faithful.csv" | tee "$out/camera_study.txt"
 # The same scenario through ROS: nodelets in one manager, lock-step simulated
 # time; gives the full machine's single run above, number for number.
 mkdir -p "$out/ros"
@@ -41,6 +45,7 @@ echo "report: $out/table.txt (estimators, per-die tables), $out/machines.txt (sy
 echo "        $out/ros/table.txt, $out/ros/trial_summary.csv, $out/ros/run.bag (the ROS run),"
 echo "        $out/metrics.json, $out/machines.json, $out/series.csv, $out/series_full.csv (time series, SI units),"
 echo "        $out/learning.txt, $out/learning/ (seed 001 learning trials: CSV, theta, learning.mat)"
+echo "        $out/camera_study.txt, $out/camera_sources.csv, $out/series_faithful.csv (the faithful camera)"
 # Figures (the seed's Fig. 7-9, estimator diagnostics, learning curves), report.md,
 # a self-contained report.html and series.mat; its last line says where it is.
 /usr/bin/python3 "$POI_REPO/install/poi_motion/lib/poi_motion/poi_report.py" "$out" --scenario "$scenario" \

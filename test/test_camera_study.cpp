@@ -7,6 +7,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -182,4 +183,45 @@ TEST(CameraStudy, FaithfulScenario1At1ms) {
   // The oracle's own innovations pass: the checks and its model are right.
   EXPECT_GE(orc.nis_inside_share, 0.85);
   EXPECT_GE(orc.white_share, 0.65);
+}
+
+TEST(CameraStudy, TheSourcesAddUpToTheFramesError) {
+  // The replayed draws are the run's: source by source, the frame's error
+  // adds up to what the camera reported, less its white image noise.
+  Scenario sc = camera_study_variants(load_scenario(config("scenario1_hv1.yaml")))[2].sc;
+  RunOptions o;
+  o.seed = 5;
+  o.record_series = true;
+  const RunResult run = run_closed_loop(sc, o);
+  std::ostringstream csv;
+  write_camera_sources_csv(csv, sc, run, o.seed);
+  std::istringstream in(csv.str());
+  std::string line;
+  std::getline(in, line);
+  EXPECT_EQ(line, "t_s,die,vibration_m,edge_m,drift_m,calibration_m,exposure_m,total_m");
+  std::vector<double> total;
+  while (std::getline(in, line)) {
+    std::vector<double> v;
+    std::stringstream ls(line);
+    std::string cell;
+    while (std::getline(ls, cell, ',')) v.push_back(std::stod(cell));
+    ASSERT_EQ(v.size(), 8u);
+    EXPECT_NEAR(v[7], v[2] + v[3] + v[4] + v[5] + v[6], 1e-14);
+    total.push_back(v[7]);
+  }
+  // The frames as the camera reported them, by capture tick.
+  std::vector<double> residual;
+  std::size_t i = 0;
+  for (const TickRecord& r : run.series) {
+    if (!std::isfinite(r.vision_capture_s)) continue;
+    const std::size_t s = static_cast<std::size_t>(std::llround(r.vision_capture_s / sc.h_encoder_s));
+    ASSERT_LT(i, total.size());
+    residual.push_back(r.vision_m - run.series[s].z_true_m - total[i++]);
+  }
+  ASSERT_GT(residual.size(), 200u);
+  std::printf("frame error less its sources: mean %.3g um, std %.3g um over %zu frames (image noise %.3g um)\n",
+              mean(residual) * 1e6, stddev(residual) * 1e6, residual.size(), sc.sigma_vision_m * 1e6);
+  EXPECT_NEAR(stddev(residual), sc.sigma_vision_m, 0.15 * sc.sigma_vision_m);
+  EXPECT_NEAR(mean(residual), 0.0, 0.02e-6);
+  EXPECT_GT(stddev(total), 2e-6);  // the faithful camera's errors are all there
 }

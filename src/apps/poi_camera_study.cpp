@@ -2,6 +2,12 @@
 // with the oracle's floor (issue 14; experiment/camera_study.hpp).
 //
 //   poi_camera_study [scenario.yaml] [--seeds N] [--first-seed S] [--threads J] [--json]
+//                    [--csv FILE] [--sources-csv FILE]
+//
+// --csv writes the modelled row's first run as poi_run's series (columns:
+// poi_run --print-series-schema); --sources-csv the camera's error in each of
+// its frames, source by source (t_s, die, vibration_m, edge_m, drift_m,
+// calibration_m, exposure_m, total_m).  poi_report.py plots both.
 //
 // Prints one table per figure (rows: the estimators, then the oracles;
 // columns: the dies), the innovation checks, and each of issue 14's targets
@@ -14,7 +20,11 @@
 #include <cstdlib>
 #include <string>
 
+#include <fstream>
+#include <stdexcept>
+
 #include "poi_motion/experiment/camera_study.hpp"
+#include "poi_motion/experiment/series.hpp"
 #include "poi_motion/validation.hpp"
 
 using namespace poi_motion;
@@ -22,7 +32,9 @@ using namespace poi_motion;
 namespace {
 
 void usage() {
-  std::fprintf(stderr, "usage: poi_camera_study [scenario.yaml] [--seeds N] [--first-seed S] [--threads J] [--json]\n");
+  std::fprintf(stderr,
+               "usage: poi_camera_study [scenario.yaml] [--seeds N] [--first-seed S] [--threads J] [--json]\n"
+               "                        [--csv FILE] [--sources-csv FILE]\n");
 }
 
 //! The whole text as a whole number in [lo, hi], or exit 2 naming the option.
@@ -70,6 +82,7 @@ int main(int argc, char** argv) {
   int seeds = 200, threads = 2;
   std::uint64_t first = 1;
   bool json = false;
+  std::string csv, sources_csv;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto need = [&]() -> std::string {
@@ -83,6 +96,8 @@ int main(int argc, char** argv) {
     else if (a == "--first-seed") first = static_cast<std::uint64_t>(whole(a, need(), 0, 1000000000000LL));
     else if (a == "--threads") threads = static_cast<int>(whole(a, need(), 1, 64));
     else if (a == "--json") json = true;
+    else if (a == "--csv") csv = need();
+    else if (a == "--sources-csv") sources_csv = need();
     else if (a == "-h" || a == "--help") {
       usage();
       return 0;
@@ -97,6 +112,28 @@ int main(int argc, char** argv) {
   try {
     const Scenario sc = load_scenario(path);
     const CameraStudyResult r = run_camera_study(sc, seeds, first, threads);
+    if (!csv.empty() || !sources_csv.empty()) {
+      const Scenario ms = camera_study_variants(sc)[2].sc;  // the modelled row
+      RunOptions o;
+      o.seed = first;
+      o.record_series = true;
+      const RunResult run = run_closed_loop(ms, o);
+      auto open = [](const std::string& file) {
+        std::ofstream f(file);
+        if (!f) throw std::runtime_error("cannot write '" + file + "'");
+        return f;
+      };
+      if (!csv.empty()) {
+        std::ofstream f = open(csv);
+        write_series_csv(f, run.series);
+        if (!f.flush()) throw std::runtime_error("writing '" + csv + "' failed");
+      }
+      if (!sources_csv.empty()) {
+        std::ofstream f = open(sources_csv);
+        write_camera_sources_csv(f, ms, run, o.seed);
+        if (!f.flush()) throw std::runtime_error("writing '" + sources_csv + "' failed");
+      }
+    }
     if (json) {
       std::printf("{\"scenario\":\"%s\",\"seeds\":%d,\"rows\":[", sc.name.c_str(), r.seeds);
       for (std::size_t i = 0; i < r.rows.size(); ++i) {
@@ -113,7 +150,7 @@ int main(int argc, char** argv) {
       std::printf("]}\n");
       return 0;
     }
-    const Scenario& m = camera_study_variants(sc)[2].sc;
+    const Scenario m = camera_study_variants(sc)[2].sc;
     std::printf("camera study: %s, %d seeds from %llu, synthetic machine, white noise %.3g um, camera: %s\n",
                 sc.name.c_str(), r.seeds, static_cast<unsigned long long>(first), m.sigma_vision_m * 1e6,
                 sc.camera_errors.ideal() ? "the faithful profile" : "the file's camera_errors");

@@ -1,6 +1,7 @@
 #include "poi_motion/experiment/camera_study.hpp"
 
 #include <algorithm>
+#include <cstdio>
 #include <cmath>
 #include <stdexcept>
 #include <thread>
@@ -194,6 +195,43 @@ OracleRun camera_oracle(const Scenario& sc, const RunResult& run, std::uint64_t 
     out.mae_m.push_back(sum / N);
   }
   return out;
+}
+
+void write_camera_sources_csv(std::ostream& out, const Scenario& sc, const RunResult& run, std::uint64_t seed) {
+  if (sc.machine != Machine::kSynthetic) {
+    throw ConfigError("write_camera_sources_csv: simulation.machine = full: the synthetic machine's camera only");
+  }
+  const std::size_t T = static_cast<std::size_t>(sc.total_ticks());
+  require(run.series.size() == T, "write_camera_sources_csv: run.series (length)",
+          static_cast<double>(run.series.size()), "must hold every tick of the run (" + std::to_string(T) + ")");
+  const double h = sc.h_encoder_s;
+  std::vector<char> captured(T, 0);
+  for (const TickRecord& r : run.series) {
+    if (!std::isfinite(r.vision_capture_s)) continue;
+    const long long s = std::llround(r.vision_capture_s / h);
+    if (s >= 0 && s < static_cast<long long>(T)) captured[static_cast<std::size_t>(s)] = 1;
+  }
+  // The machine's call order: a frame's draws, then the period's step.
+  CameraErrors cam(sc.camera_errors, h, sc.offsets_m.size(), seed);
+  char line[256];
+  out << "t_s,die,vibration_m,edge_m,drift_m,calibration_m,exposure_m,total_m\n";
+  for (std::size_t k = 0; k < T; ++k) {
+    const TickRecord& r = run.series[k];
+    if (captured[k]) {
+      // Within the die (z_true jumps to the next die's place between two).
+      const std::size_t a = k > 0 && run.series[k - 1].die == r.die ? k - 1 : k;
+      const std::size_t b = k + 1 < T && run.series[k + 1].die == r.die ? k + 1 : k;
+      const double v = b > a ? (run.series[b].z_true_m - run.series[a].z_true_m) / (static_cast<double>(b - a) * h) : 0.0;
+      cam.begin_frame(v);
+      const int die = r.die - 1;
+      const double vib = cam.vibration_m(), edge = cam.edge_m(die) + cam.frame_edge_m(), drift = cam.drift_m(),
+                   cal = cam.calibration_m(r.z_true_m), expo = cam.frame_motion_m();
+      std::snprintf(line, sizeof(line), "%.9g,%d,%.9e,%.9e,%.9e,%.9e,%.9e,%.9e\n", r.t_s, r.die, vib, edge, drift, cal,
+                    expo, vib + edge + drift + cal + expo);
+      out << line;
+    }
+    cam.step(r.u_n);
+  }
 }
 
 double modelled_sigma_vision_m(const Scenario& sc, bool fiducial) {

@@ -50,6 +50,7 @@
 #pragma once
 
 #include <array>
+#include <ostream>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -88,6 +89,14 @@ struct OracleRun {
 //! RunOptions::record_series on the synthetic machine.  Throws ConfigError
 //! (the full machine, no series).
 OracleRun camera_oracle(const Scenario& sc, const RunResult& run, std::uint64_t seed);
+
+//! The camera's error in each frame of a run of `sc` with seed `seed` (its
+//! series recorded), source by source, as CSV: t_s, die, vibration_m,
+//! edge_m, drift_m, calibration_m, exposure_m, total_m.  The draws are the
+//! run's (the same stream, replayed on the run's forces); the exposure term
+//! takes the velocity from the true positions' central difference.
+//! Throws ConfigError as camera_oracle does.
+void write_camera_sources_csv(std::ostream& out, const Scenario& sc, const RunResult& run, std::uint64_t seed);
 
 //! The rows' scenarios from a base (the faithful profile when its camera is
 //! ideal; the synthetic machine, its white noise the full machine's image

@@ -111,6 +111,9 @@ class CameraErrors {
   double calibration_m(double x_field_m) const;
   const CameraErrorParams& params() const { return p_; }
   bool ideal() const { return ideal_; }
+  //! This frame's per-frame edge term and its exposure and jitter term [m].
+  double frame_edge_m() const { return frame_edge_m_; }
+  double frame_motion_m() const { return frame_motion_m_; }
   //! The floor's input per period [m of static deflection, 1 sigma].
   double floor_input_sigma_m() const { return floor_input_sigma_m_; }
 
