@@ -58,6 +58,15 @@ DiscreteMode discretize_mode(double hz, double damping, double h_s) {
   return d;
 }
 
+Eigen::Matrix2d mode_stationary_covariance(const Eigen::Matrix2d& F, const Eigen::Vector2d& G) {
+  Eigen::Matrix2d P = G * G.transpose(), Fk = F;
+  for (int i = 0; i < 60; ++i) {
+    P += Fk * P * Fk.transpose();
+    Fk = Fk * Fk;
+  }
+  return P;
+}
+
 void zoh_discretize(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B, double h_s, Eigen::MatrixXd& F,
                     Eigen::MatrixXd& G) {
   require_positive("h_s", h_s);

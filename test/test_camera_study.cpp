@@ -176,9 +176,13 @@ TEST(CameraStudy, FaithfulScenario1At1ms) {
   EXPECT_LE(mod.nis_mean.median, mod.nis_band_high);
   EXPECT_GE(mod.nis_inside_share, 0.6);
   EXPECT_GE(mfid.nis_inside_share, 0.85);
-  // Without the fiducial the bridge's floor (0.3 um at 120 Hz, in R_v as
-  // white) colours the innovations; the fiducial cancels it.
-  EXPECT_LT(mod.white_share, 0.05);
+  // The bridge's floor (0.3 um at 120 Hz) is carried as two filter states,
+  // so without the fiducial the innovations are white too: the median run's
+  // largest autocorrelation at lags 1-5 is inside its bound, and about half
+  // the runs pass all five lags (a white sequence passes in 0.95^5 = 77 %;
+  // with the floor taken into R_v as white noise none did).
+  EXPECT_LE(mod.max_abs_rho.median, mod.rho_bound);
+  EXPECT_GT(mod.white_share, 0.45);
   EXPECT_GT(mfid.white_share, 0.3);
   // The oracle's own innovations pass: the checks and its model are right.
   EXPECT_GE(orc.nis_inside_share, 0.85);

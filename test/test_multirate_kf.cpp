@@ -38,7 +38,7 @@ struct TextbookKf {
     const double S = h.dot(P * h) + R;
     const VectorXd K = P * h / S;
     x = x + K * (z - h.dot(x));
-    P = (MatrixXd::Identity(3, 3) - K * h.transpose()) * P;
+    P = (MatrixXd::Identity(P.rows(), P.cols()) - K * h.transpose()) * P;
   }
 };
 
@@ -705,4 +705,139 @@ TEST(MultiRateKf, TheTriggerJitterAddsTheVelocityTermToTheFramesVariance) {
   pj.vision_jitter_s = 0.0;
   pj.field_random_walk_m_per_sqrt_m = NAN;
   EXPECT_THROW(pj.validate(), ConfigError);
+}
+
+// GIVEN the camera's bridge shaken by the drive's force and by the floor (the
+// machine's model: c'' + 2 zeta w c' + w^2 c = w^2 (g u + q), q white per
+// period, 0.3 um at rest) and frames delayed 7 ticks WHEN the filter carries
+// the mode as states (camera_mode_floor_um) THEN it is, at every tick, the
+// textbook five-state filter that fuses each frame at its capture tick with
+// the row [1, 0, 1, 1, 0] (to 1e-12), its normalised innovations have unit
+// variance and are white (lag 1-5 autocorrelation inside 1.96/sqrt(K)),
+// where a filter that keeps the floor in R_v has coloured innovations (the
+// mode's own correlation over one frame period).
+TEST(MultiRateKf, TheBridgesFloorAsStatesIsTheTextbookFilterAndWhitensTheFrames) {
+  EstimatorParams p = base_params();
+  p.sigma_vision_m = 0.1e-6;
+  p.camera_mode_hz = 120.0;
+  p.camera_mode_damping = 0.05;
+  p.camera_mode_m_per_n = 45e-9;
+  p.camera_mode_floor_m = 0.3e-6;
+  const int ticks = 16000, hv = 8, tau = 7;
+  const DiscreteMassDamper d = discretize(p.plant, kH);
+  const DiscreteMode mode = discretize_mode(p.camera_mode_hz, p.camera_mode_damping, kH);
+  const Eigen::Matrix2d unit = mode_stationary_covariance(mode.F, mode.G);
+  const double q = p.camera_mode_floor_m / std::sqrt(unit(0, 0));  // the floor's input per period
+  // The truth: table, die offset 12 um, bridge from its stationary state.
+  Rng rng(77);
+  Eigen::Vector2d xt(0.0, 0.0), ct = Eigen::LLT<Eigen::Matrix2d>(unit * q * q).matrixL() *
+                                     Eigen::Vector2d(rng.normal(), rng.normal());
+  const double b = 12e-6;
+  std::vector<double> u(ticks), ze(ticks);
+  std::vector<Frame> frames;
+  for (int k = 0; k < ticks; ++k) {
+    u[k] = 6.0 * std::sin(2.0 * M_PI * 40.0 * k * kH) + 2.0 * std::cos(2.0 * M_PI * 7.0 * k * kH);
+    ze[k] = xt(0) + p.sigma_encoder_m * rng.normal();
+    if (k % hv == 0) frames.push_back({k, k + tau, xt(0) + b + ct(0) + p.sigma_vision_m * rng.normal()});
+    xt = d.F * xt + d.G * (u[k] + p.sigma_force_n * rng.normal());
+    ct = mode.F * ct + mode.G * (p.camera_mode_m_per_n * u[k] + q * rng.normal());
+  }
+  // The textbook filter, every frame at its capture tick.
+  TextbookKf t;
+  t.F = MatrixXd::Identity(5, 5);
+  t.F.topLeftCorner(2, 2) = d.F;
+  t.F.bottomRightCorner(2, 2) = mode.F;
+  t.G = VectorXd::Zero(5);
+  t.G.head(2) = d.G;
+  t.G.tail(2) = mode.G * p.camera_mode_m_per_n;
+  t.Q = MatrixXd::Zero(5, 5);
+  t.Q.topLeftCorner(2, 2) = p.sigma_force_n * p.sigma_force_n * d.G * d.G.transpose();
+  t.Q.bottomRightCorner(2, 2) = q * q * mode.G * mode.G.transpose();
+  t.x = VectorXd::Zero(5);
+  t.P = MatrixXd::Zero(5, 5);
+  t.P(0, 0) = std::pow(p.initial_position_sigma_m, 2);
+  t.P(1, 1) = std::pow(p.initial_velocity_sigma_m_per_s, 2);
+  t.P(2, 2) = std::pow(p.initial_bias_sigma_m, 2);
+  t.P.bottomRightCorner(2, 2) = q * q * unit;
+  VectorXd ce(5), cv(5);
+  ce << 1, 0, 0, 0, 0;
+  cv << 1, 0, 1, 1, 0;
+  EstimatorParams pw = p;  // the floor in R_v, white
+  pw.camera_mode_floor_m = 0.0;
+  pw.sigma_vision_m = std::hypot(p.sigma_vision_m, p.camera_mode_floor_m);
+  MultiRateKalmanFilter f(p), white(pw);
+  ASSERT_TRUE(f.camera_mode_modelled());
+  std::vector<double> nf, nw;  // normalised innovations
+  double worst = 0.0;
+  std::size_t next = 0;
+  // The textbook filter's estimate at every tick, each frame fused at its
+  // capture tick.
+  std::vector<VectorXd> tx(ticks);
+  std::vector<MatrixXd> tP(ticks);
+  for (int k = 0; k < ticks; ++k) {
+    if (k > 0) t.predict(u[k - 1]);
+    t.update(ce, ze[k], p.sigma_encoder_m * p.sigma_encoder_m);
+    if (k % hv == 0) t.update(cv, frames[static_cast<std::size_t>(k / hv)].z, p.sigma_vision_m * p.sigma_vision_m);
+    tx[k] = t.x;
+    tP[k] = t.P;
+  }
+  for (int k = 0; k < ticks; ++k) {
+    bool arrived = false;
+    while (next < frames.size() && frames[next].release == k) {
+      f.push_vision({static_cast<double>(frames[next].capture) * kH, frames[next].z});
+      white.push_vision({static_cast<double>(frames[next].capture) * kH, frames[next].z});
+      ++next;
+      arrived = true;
+    }
+    f.tick(k > 0 ? u[k - 1] : 0.0, ze[k]);
+    white.tick(k > 0 ? u[k - 1] : 0.0, ze[k]);
+    if (!arrived) continue;
+    const VisionOutcome& o = f.last_vision_outcome();
+    ASSERT_EQ(o.verdict, VisionVerdict::kFused) << "k=" << k;
+    nf.push_back(o.innovation_m / std::sqrt(o.innovation_var_m2));
+    const VisionOutcome& w = white.last_vision_outcome();
+    nw.push_back(w.innovation_m / std::sqrt(w.innovation_var_m2));
+    // With no frame in flight between (delay 7 < period 8), the estimate at
+    // k is the textbook's at k: the frame captured at k - 7 is in both.
+    const VectorXd& xo = tx[k];
+    const MatrixXd& Po = tP[k];
+    for (int i = 0; i < 5; ++i) {
+      const double si = std::sqrt(std::max(Po(i, i), 0.0));
+      worst = std::max(worst, std::fabs(f.full_state()(i) - xo(i)) / (std::fabs(xo(i)) + si));
+      for (int j = 0; j < 5; ++j) {
+        const double sc = std::sqrt(Po(i, i) * Po(j, j));
+        if (sc > 0.0) worst = std::max(worst, std::fabs(f.full_covariance()(i, j) - Po(i, j)) / sc);
+      }
+    }
+  }
+  std::printf("[ measured ] bridge as states: worst gap to the textbook five-state filter %.3g\n", worst);
+  EXPECT_LT(worst, 1e-10);
+  auto stats = [](const std::vector<double>& n, double* var, double* rho_max) {
+    const std::size_t K = n.size() - 200;  // past the first 200 frames' transient
+    double m2 = 0.0;
+    for (std::size_t i = 200; i < n.size(); ++i) m2 += n[i] * n[i];
+    *var = m2 / static_cast<double>(K);
+    *rho_max = 0.0;
+    for (std::size_t lag = 1; lag <= 5; ++lag) {
+      double c = 0.0;
+      for (std::size_t i = 200 + lag; i < n.size(); ++i) c += n[i] * n[i - lag];
+      *rho_max = std::max(*rho_max, std::fabs(c / m2));
+    }
+    return 1.96 / std::sqrt(static_cast<double>(K));
+  };
+  double var_f, rho_f, var_w, rho_w;
+  const double bound = stats(nf, &var_f, &rho_f);
+  stats(nw, &var_w, &rho_w);
+  std::printf("[ measured ] %zu frames: floor as states NIS %.3f, max |rho(1..5)| %.3f; floor in R_v NIS %.3f, "
+              "max |rho| %.3f; bound %.3f\n", nf.size(), var_f, rho_f, var_w, rho_w, bound);
+  EXPECT_NEAR(var_f, 1.0, 0.15);
+  EXPECT_LT(rho_f, bound);
+  EXPECT_GT(rho_w, 3.0 * bound);
+  // The die's offset is found.
+  EXPECT_LT(std::fabs(f.poi_offset_m() - b), 4.0 * std::sqrt(f.covariance()(2, 2)));
+  // The key is validated.
+  p.camera_mode_floor_m = -1e-9;
+  EXPECT_THROW(p.validate(), ConfigError);
+  p.camera_mode_floor_m = NAN;
+  EXPECT_THROW(p.validate(), ConfigError);
 }

@@ -47,6 +47,10 @@ struct DiscreteMode {
   Eigen::Vector2d G = Eigen::Vector2d::Zero();
 };
 DiscreteMode discretize_mode(double hz, double damping, double h_s);
+//! The stationary covariance of a discretised mode x' = F x + G w driven by
+//! unit-variance white w per period (the discrete Lyapunov equation
+//! P = F P F' + G G', by doubling).  The mode must be stable.
+Eigen::Matrix2d mode_stationary_covariance(const Eigen::Matrix2d& F, const Eigen::Vector2d& G);
 
 //! Eq. 7 for the mass-damper, in closed form.  Throws ConfigError on bad
 //! parameters or h_s <= 0.

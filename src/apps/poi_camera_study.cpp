@@ -176,8 +176,14 @@ int main(int argc, char** argv) {
                   ratio_oracle <= 1.15 ? "met" : "missed", ratio_paper, ratio_paper >= 2.0 ? "met" : "missed");
     }
     const bool nis_ok = mod.nis_mean.median >= mod.nis_band_low && mod.nis_mean.median <= mod.nis_band_high;
-    std::printf("NIS of the median run inside its band: %s; innovations white in %.1f %% of runs (95 %%: %s)\n",
-                nis_ok ? "met" : "missed", 100.0 * mod.white_share, mod.white_share >= 0.95 ? "met" : "missed");
+    // Each of the five lags of a white sequence leaves its 95 % bound in 5 % of runs, so about 0.95^5 = 77 % of
+    // runs of a truly white sequence pass all five: the per-run share is compared with that and with the oracle's,
+    // and the target is the median run's largest autocorrelation inside its bound.
+    const bool white_ok = mod.max_abs_rho.median <= mod.rho_bound;
+    std::printf("NIS of the median run inside its band: %s; max |rho_1..5| of the median run %.3f (<= %.3f: %s); "
+                "runs white %.1f %% (white noise: about 77 %%, the oracle: %.1f %%)\n",
+                nis_ok ? "met" : "missed", mod.max_abs_rho.median, mod.rho_bound, white_ok ? "met" : "missed",
+                100.0 * mod.white_share, 100.0 * orc.white_share);
     const CameraStudyRow& wh = r.row("white");
     std::printf("today's white-noise filter: NIS median %.3f (band %.3f-%.3f), white in %.1f %% of runs\n",
                 wh.nis_mean.median, wh.nis_band_low, wh.nis_band_high, 100.0 * wh.white_share);

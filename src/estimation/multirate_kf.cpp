@@ -12,6 +12,31 @@ namespace poi_motion {
 
 namespace {
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// The kernels work on the leading N states: without the camera's mode its
+// two states stay exactly zero (no input, no noise, no row), so the 3-state
+// arithmetic is the same filter at half the cost of the 5-state one.
+template <int N, typename XV, typename XM>
+void predict_leading(const XM& F, const XV& G, const XM& Q, XV& x, XM& P, double u) {
+  const Eigen::Matrix<double, N, N> Fn = F.template topLeftCorner<N, N>();
+  const Eigen::Matrix<double, N, 1> xn = Fn * x.template head<N>() + G.template head<N>() * u;
+  x.template head<N>() = xn;
+  const Eigen::Matrix<double, N, N> Pn =
+      Fn * P.template topLeftCorner<N, N>() * Fn.transpose() + Q.template topLeftCorner<N, N>();
+  P.template topLeftCorner<N, N>() = 0.5 * (Pn + Pn.transpose());
+}
+
+template <int N, typename XV, typename XM>
+XV scalar_update_leading(XV& x, XM& P, const XV& c, double z, double R) {
+  const auto cn = c.template head<N>();
+  const Eigen::Matrix<double, N, 1> PCt = P.template topLeftCorner<N, N>() * cn;
+  const double S = cn.dot(PCt) + R;
+  XV K = XV::Zero();
+  K.template head<N>() = PCt / S;
+  x.template head<N>() += K.template head<N>() * (z - cn.dot(x.template head<N>()));
+  P.template topLeftCorner<N, N>() -= PCt * PCt.transpose() / S;
+  return K;
+}
 }  // namespace
 
 const char* to_string(DelayedFusion f) {
@@ -97,6 +122,7 @@ void EstimatorParams::validate(const std::string& prefix) const {
   require(std::isfinite(camera_mode_damping) && camera_mode_damping > 0.0 && camera_mode_damping < 1.0,
           p + "camera_mode_damping", camera_mode_damping, "must lie in (0, 1)");
   require_in_range(p + "camera_mode_m_per_n", camera_mode_m_per_n, 0.0, 1e-3);
+  require_in_range(p + "camera_mode_floor_m", camera_mode_floor_m, 0.0, 1e-3);
   require_in_range(p + "field_random_walk_m_per_sqrt_m", field_random_walk_m_per_sqrt_m, 0.0, 1.0);
   require_in_range(p + "vision_jitter_s", vision_jitter_s, 0.0, 1e-2);
   require(!vision_measures_offset || bias == BiasHandling::kAugmented, p + "vision_measures_offset", 1.0,
@@ -132,13 +158,13 @@ std::string EstimatorParams::to_string() const {
                 "initial_bias_sigma_m=%.17g die_change_sigma_m=%.17g gating=%d gate_probability=%.17g "
                 "slip_detection=%d bias_random_walk_m_per_sqrt_s=%.17g threshold_m=%.17g history_ticks=%d "
                 "encoder_gate_m=%.17g vision_stamp_offset_s=%.17g camera_mode_m_per_n=%.17g vision_measures_offset=%d "
-                "field_random_walk_m_per_sqrt_m=%.17g vision_jitter_s=%.17g",
+                "field_random_walk_m_per_sqrt_m=%.17g vision_jitter_s=%.17g camera_mode_floor_m=%.17g",
                 poi_motion::to_string(fusion), poi_motion::to_string(bias), h_encoder_s, h_vision_s,
                 tau_vision_s, sigma_encoder_m, sigma_vision_m, sigma_force_n, initial_bias_sigma_m,
                 die_change_sigma_m, gating ? 1 : 0, gate_probability, slip_detection ? 1 : 0,
                 bias_random_walk_m_per_sqrt_s, threshold_used_m(), history_ticks(), encoder_gate_m,
                 vision_stamp_offset_s, camera_mode_m_per_n, vision_measures_offset ? 1 : 0,
-                field_random_walk_m_per_sqrt_m, vision_jitter_s);
+                field_random_walk_m_per_sqrt_m, vision_jitter_s, camera_mode_floor_m);
   return buf;
 }
 
@@ -149,14 +175,35 @@ void MultiRateKalmanFilter::init(const EstimatorParams& params, const Vec& x0) {
   params.validate();
   p_ = params;
   const DiscreteMassDamper d = discretize(p_.plant, p_.h_encoder_s);
-  F_ = Mat::Identity();
+  F_ = XMat::Identity();
   F_.topLeftCorner<2, 2>() = d.F;
-  G_ = Vec(d.G(0), d.G(1), 0.0);
-  Q_ = Mat::Zero();
+  G_ = XVec::Zero();
+  G_.head<2>() = d.G;
+  Q_ = XMat::Zero();
   Q_.topLeftCorner<2, 2>() = process_noise(d, p_.sigma_force_n);
   if (bias_modelled()) {
     Q_(2, 2) = p_.bias_random_walk_m_per_sqrt_s * p_.bias_random_walk_m_per_sqrt_s * p_.h_encoder_s;
   }
+  // The camera's bridge: driven by the force (camera_mode_m_per_n of static
+  // deflection per newton) and by the floor, white per period with the
+  // variance that gives camera_mode_floor_m at rest (the machine's model,
+  // sim/camera_errors.hpp).  Frames against a fiducial do not see it.
+  mode_on_ = !p_.vision_measures_offset && (p_.camera_mode_m_per_n > 0.0 || p_.camera_mode_floor_m > 0.0);
+  Eigen::Matrix2d P_mode = Eigen::Matrix2d::Zero();
+  if (mode_on_) {
+    const DiscreteMode mode = discretize_mode(p_.camera_mode_hz, p_.camera_mode_damping, p_.h_encoder_s);
+    F_.bottomRightCorner<2, 2>() = mode.F;
+    G_.tail<2>() = mode.G * p_.camera_mode_m_per_n;
+    if (p_.camera_mode_floor_m > 0.0) {
+      const Eigen::Matrix2d unit = mode_stationary_covariance(mode.F, mode.G);
+      const double q2 = p_.camera_mode_floor_m * p_.camera_mode_floor_m / unit(0, 0);
+      Q_.bottomRightCorner<2, 2>() = q2 * mode.G * mode.G.transpose();
+      P_mode = q2 * unit;
+    }
+  }
+  F3_ = F_.topLeftCorner<3, 3>();
+  G3_ = G_.head<3>();
+  Q3_ = Q_.topLeftCorner<3, 3>();
   R_e_ = p_.sigma_encoder_m * p_.sigma_encoder_m;
   R_v_ = p_.sigma_vision_m * p_.sigma_vision_m;
   gate_nis_ = chi_square_quantile(p_.gate_probability, 1.0);
@@ -166,12 +213,14 @@ void MultiRateKalmanFilter::init(const EstimatorParams& params, const Vec& x0) {
   hv_ticks_ = static_cast<std::int64_t>(std::ceil(p_.h_vision_s / p_.h_encoder_s - 1e-9));  // eq. 10
   tau_ticks_ = static_cast<std::int64_t>(std::ceil(p_.tau_vision_s / p_.h_encoder_s - 1e-9));  // eq. 11
 
-  x_ = x0;
+  x_ = XVec::Zero();
+  x_.head<3>() = x0;
   if (!bias_modelled()) x_(2) = 0.0;
-  P_ = Mat::Zero();
+  P_ = XMat::Zero();
   P_(0, 0) = p_.initial_position_sigma_m * p_.initial_position_sigma_m;
   P_(1, 1) = p_.initial_velocity_sigma_m_per_s * p_.initial_velocity_sigma_m_per_s;
   P_(2, 2) = bias_modelled() ? p_.initial_bias_sigma_m * p_.initial_bias_sigma_m : 0.0;
+  P_.bottomRightCorner<2, 2>() = P_mode;  // the bridge from its stationary state
   k_ = -1;
   die_epoch_tick_ = 0;
   last_fusion_arrival_tick_ = -1;
@@ -187,17 +236,10 @@ void MultiRateKalmanFilter::init(const EstimatorParams& params, const Vec& x0) {
   reset_change_detector();
   history_len_ = p_.history_ticks();
   history_.assign(static_cast<std::size_t>(history_len_), Entry{});
-  cam_.setZero();
-  cam_F_.setIdentity();
-  cam_G_.setZero();
-  if (p_.camera_mode_m_per_n > 0.0) {
-    const DiscreteMode mode = discretize_mode(p_.camera_mode_hz, p_.camera_mode_damping, p_.h_encoder_s);
-    cam_F_ = mode.F;
-    cam_G_ = mode.G * p_.camera_mode_m_per_n;
-  }
   queue_size_ = 0;
   diag_ = EstimatorDiagnostics{};
   last_outcome_ = VisionOutcome{};
+  publish();
 }
 
 double MultiRateKalmanFilter::poi_offset_m() const {
@@ -227,21 +269,18 @@ void MultiRateKalmanFilter::reacquire_offset() { pending_reacquire_ = true; }
 
 void MultiRateKalmanFilter::reanchor_encoder() { pending_reanchor_ = true; }
 
-void MultiRateKalmanFilter::predict(Vec& x, Mat& P, double u, double reopen_m2) const {
-  x = F_ * x + G_ * u;
-  Mat Pn = F_ * P * F_.transpose() + Q_;
-  P = 0.5 * (Pn + Pn.transpose());
+void MultiRateKalmanFilter::predict(XVec& x, XMat& P, double u, double reopen_m2) const {
+  if (mode_on_) {
+    predict_leading<kStates>(F_, G_, Q_, x, P, u);
+  } else {
+    predict_leading<3>(F_, G_, Q_, x, P, u);
+  }
   P(2, 2) += reopen_m2;
 }
 
-MultiRateKalmanFilter::Vec MultiRateKalmanFilter::scalar_update(Vec& x, Mat& P, const Vec& c, double z,
-                                                              double R) {
-  const Vec PCt = P * c;
-  const double S = c.dot(PCt) + R;
-  const Vec K = PCt / S;
-  x += K * (z - c.dot(x));
-  P -= PCt * PCt.transpose() / S;
-  return K;
+MultiRateKalmanFilter::XVec MultiRateKalmanFilter::scalar_update(XVec& x, XMat& P, const XVec& c, double z,
+                                                                double R) const {
+  return mode_on_ ? scalar_update_leading<kStates>(x, P, c, z, R) : scalar_update_leading<3>(x, P, c, z, R);
 }
 
 void MultiRateKalmanFilter::encoder_update(Entry& e) {
@@ -322,34 +361,13 @@ void MultiRateKalmanFilter::tick(double u_prev_n, double z_encoder_m) {
     reset_change_detector();
   }
 
-  // The camera's bridge, on the force of the period that ended.
-  if (p_.camera_mode_m_per_n > 0.0 && k_ > 0) cam_ = cam_F_ * cam_ + cam_G_ * u_prev_n;
-
   Entry& e = entry(k_);
   e.tick = k_;
   e.u_in = k_ == 0 ? 0.0 : u_prev_n;
-  e.cam = cam_;
   e.reopen_m2 = reopen;
   e.z_v = kNaN;
   e.dt_v = 0.0;
   e.z_raw = z_encoder_m;
-
-  // The frames less the modelled camera at their mid-exposure (a frame whose
-  // tick is not in the history is rejected below, as it is).
-  if (p_.camera_mode_m_per_n > 0.0 && !p_.vision_measures_offset) {
-    for (int i = 0; i < queue_size_; ++i) {
-      VisionSample& q = queue_[static_cast<std::size_t>(i)];
-      if (!std::isfinite(q.capture_time_s) || !std::isfinite(q.position_m)) continue;
-      const double t_mid = q.capture_time_s + p_.vision_stamp_offset_s;
-      const double ticks = std::round(t_mid / p_.h_encoder_s);
-      if (!(ticks >= 0.0 && ticks <= static_cast<double>(k_))) continue;
-      const std::int64_t st = static_cast<std::int64_t>(ticks);
-      const Entry& es = entry(st);
-      if (es.tick != st) continue;
-      const double dt = t_mid - ticks * p_.h_encoder_s;
-      q.position_m -= es.cam(0) + dt * es.cam(1);
-    }
-  }
 
   // Mode 3 of Algorithm 3: the bias correction acts on this tick's encoder sample.
   literal_correction_m_ = 0.0;
@@ -377,6 +395,7 @@ void MultiRateKalmanFilter::tick(double u_prev_n, double z_encoder_m) {
     const std::int64_t phase = diag_.last_fused_capture_tick < 0 ? k_ : (since % hv_ticks_);
     diag_.mode = (phase < tau_ticks_ && !diag_.vision_lost) ? 2 : 1;
   }
+  publish();
 }
 
 bool MultiRateKalmanFilter::apply_threshold(const VisionSample& s) {
@@ -429,11 +448,11 @@ void MultiRateKalmanFilter::process_vision(const VisionSample& s, bool threshold
     return reject(VisionVerdict::kOutOfOrder, diag_.frames_out_of_order);
   }
 
-  const Vec c = vision_row(dt_v);
-  const Vec PsCt = es.P_enc * c;
+  const XVec c = vision_row(dt_v);
+  const XVec PsCt = es.P_enc * c;
   double R = R_v_;
   if (p_.vision_jitter_s > 0.0 && !p_.vision_measures_offset) {
-    const double v = es.x_enc(1) + es.cam(1);
+    const double v = es.x_enc(1) + es.x_enc(4);  // the table's and the camera's
     R += (p_.vision_jitter_s * v) * (p_.vision_jitter_s * v);
   }
   const double S = c.dot(PsCt) + R;
@@ -463,13 +482,22 @@ void MultiRateKalmanFilter::process_vision(const VisionSample& s, bool threshold
   last_outcome_ = out;
 }
 
-double MultiRateKalmanFilter::fuse_larsen(std::int64_t s, double nu, double S, const Vec& PsCt) {
-  Mat M = Mat::Identity();
+template <int N>
+MultiRateKalmanFilter::XVec MultiRateKalmanFilter::larsen_transport(std::int64_t s, const XVec& PsCt) {
+  const Eigen::Matrix<double, N, N> Fn = F_.topLeftCorner<N, N>();
+  const Eigen::Matrix<double, N, 1> ce = c_e_.head<N>();
+  Eigen::Matrix<double, N, 1> v = PsCt.head<N>();
   for (std::int64_t j = s + 1; j <= k_; ++j) {
-    const Entry& ej = entry(j);
-    M = (Mat::Identity() - ej.K_e * c_e_.transpose()) * F_ * M;
+    const Eigen::Matrix<double, N, 1> fv = Fn * v;
+    v = fv - entry(j).K_e.template head<N>() * ce.dot(fv);
   }
-  const Vec Kstar = M * PsCt / S;
+  XVec out = XVec::Zero();
+  out.head<N>() = v;
+  return out;
+}
+
+double MultiRateKalmanFilter::fuse_larsen(std::int64_t s, double nu, double S, const XVec& PsCt) {
+  const XVec Kstar = (mode_on_ ? larsen_transport<kStates>(s, PsCt) : larsen_transport<3>(s, PsCt)) / S;
   x_ += Kstar * nu;
   P_ -= S * Kstar * Kstar.transpose();  // = K* C_v P_s M^T, symmetric by construction
   return c_v_.dot(Kstar);
@@ -477,8 +505,8 @@ double MultiRateKalmanFilter::fuse_larsen(std::int64_t s, double nu, double S, c
 
 void MultiRateKalmanFilter::fuse_repropagate(std::int64_t s, double z, double dt_s, double R) {
   Entry& es = entry(s);
-  Vec x = es.x_enc;
-  Mat P = es.P_enc;
+  XVec x = es.x_enc;
+  XMat P = es.P_enc;
   scalar_update(x, P, vision_row(dt_s), z, R);
   for (std::int64_t j = s + 1; j <= k_; ++j) {
     Entry& ej = entry(j);

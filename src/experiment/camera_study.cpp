@@ -237,10 +237,10 @@ void write_camera_sources_csv(std::ostream& out, const Scenario& sc, const RunRe
 double modelled_sigma_vision_m(const Scenario& sc, bool fiducial) {
   const CameraErrorParams& ce = sc.camera_errors;
   const double img = sc.sigma_vision_m;
-  return fiducial ? std::sqrt(ce.edge_frame_sigma_m * ce.edge_frame_sigma_m + ce.fiducial_sigma_m * ce.fiducial_sigma_m +
-                              img * img)
-                  : std::sqrt(ce.vibration_floor_m * ce.vibration_floor_m +
-                              ce.edge_frame_sigma_m * ce.edge_frame_sigma_m + img * img);
+  // Without the fiducial the bridge's floor is in the filter's state
+  // (camera_mode_floor_m), not in R_v.
+  const double mark = fiducial ? ce.fiducial_sigma_m : 0.0;
+  return std::sqrt(ce.edge_frame_sigma_m * ce.edge_frame_sigma_m + mark * mark + img * img);
 }
 
 double modelled_field_walk_m_per_sqrt_m(const Scenario& sc, bool fiducial) {
@@ -288,6 +288,7 @@ std::vector<CameraStudyVariant> camera_study_variants(const Scenario& base_in) {
   m.camera_mode_hz = ce.vibration_hz;
   m.camera_mode_damping = ce.vibration_damping;
   m.camera_mode_m_per_n = ce.vibration_m_per_n;
+  m.camera_mode_floor_m = ce.vibration_floor_m;
   m.bias_random_walk_m_per_sqrt_s = ce.drift_random_walk_m_per_sqrt_s;
   m.vision_jitter_s = ce.trigger_jitter_s;
   m.field_random_walk_m_per_sqrt_m = modelled_field_walk_m_per_sqrt_m(base, false);

@@ -276,6 +276,7 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
     ep.camera_mode_hz = es.number("camera_mode_hz", ep.camera_mode_hz, 1.0, 1e-3, 1e4);
     ep.camera_mode_damping = es.number("camera_mode_damping", ep.camera_mode_damping, 1.0, 1e-4, 0.99);
     ep.camera_mode_m_per_n = es.number("camera_mode_nm_per_n", ep.camera_mode_m_per_n, 1e-9, 0.0, 1e6);
+    ep.camera_mode_floor_m = es.number("camera_mode_floor_um", ep.camera_mode_floor_m, 1e-6, 0.0, 1e3);
     // [um/sqrt(mm)] -> [m/sqrt(m)]: 1e-6 / sqrt(1e-3).
     ep.field_random_walk_m_per_sqrt_m = es.number("field_random_walk_um_per_sqrt_mm", ep.field_random_walk_m_per_sqrt_m,
                                                   1e-6 / std::sqrt(1e-3), 0.0, 1e4);

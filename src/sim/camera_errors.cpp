@@ -53,15 +53,6 @@ void CameraErrorParams::validate(const std::string& prefix) const {
   require_in_range(p + "fiducial_sigma_m", fiducial_sigma_m, 0.0, 1e-3);
 }
 
-Eigen::Matrix2d mode_stationary_covariance(const Eigen::Matrix2d& F, const Eigen::Vector2d& G) {
-  Eigen::Matrix2d P = G * G.transpose(), Fk = F;
-  for (int i = 0; i < 60; ++i) {
-    P += Fk * P * Fk.transpose();
-    Fk = Fk * Fk;
-  }
-  return P;
-}
-
 CameraErrors::CameraErrors(const CameraErrorParams& params, double h_s, std::size_t dies, std::uint64_t seed)
     : p_(params), ideal_(params.ideal() && !params.fiducial), h_s_(h_s), rng_(derive_seed(seed, 6)) {
   p_.validate();

@@ -8,6 +8,12 @@
 // R_v = s_v^2 (eq. 16).  Dynamics: the ZOH mass-damper of eq. 7 with
 // Q = s_f^2 G G^T (eq. 17), extended by b_{k+1} = b_k + w_b.
 //
+// Optionally (camera_mode_*) the camera's bridge (c, c') is two more states,
+// x = [p, v, b, c, c']: a lightly damped mode driven by the known drive force
+// and, with camera_mode_floor_m, by the floor's white excitation; a frame then
+// measures p + b + c.  Off, those states stay pinned at zero with zero
+// covariance and the filter is the seed's three-state filter.
+//
 // Every tick k (Algorithms 1-3): predict x_k^- = F x_{k-1} + G u_{k-1}, then
 // the encoder update, then the fusion of every vision sample that arrived.
 // A vision sample carries its capture time; its capture tick s = round(t/h)
@@ -109,10 +115,19 @@ struct EstimatorParams {
   //! per newton of the drive's force (its reaction).  The filter runs the mode
   //! on the forces it knows (exactly discretised, from rest) and takes each
   //! frame less the camera's displacement at its mid-exposure.  What excites
-  //! the mode otherwise (the floor) stays in R_v.  0 N/m: off (the seed's model).
+  //! the mode otherwise (the floor) stays in R_v unless camera_mode_floor_m
+  //! says how much it is.  0 N/m: off (the seed's model).
   double camera_mode_hz = 120.0;       //!< (0, 1e4]
   double camera_mode_damping = 0.05;   //!< (0, 1)
   double camera_mode_m_per_n = 0.0;    //!< [m/N], >= 0; 0: no camera model
+  //! The bridge's floor excitation as filter states: the mode's standard
+  //! deviation at rest [m] (the floor and the building shaking it, white per
+  //! period like camera_errors.vibration_floor_um).  > 0: the mode (c, c') is
+  //! two states of the filter, x = [p, v, b, c, c'], driven by the known force
+  //! and by this noise, started in its stationary covariance, and each frame
+  //! measures p + b + c (row [1, dt, 1, 1, dt]); its innovations are then
+  //! white where a floor kept in R_v colours them.  0: off.
+  double camera_mode_floor_m = 0.0;    //!< [m], [0, 1e-3]
   //! A camera's field calibration residual, not known to the filter: what a
   //! frame reads off as the die's offset changes as the die crosses the
   //! field.  Modelled as a random walk of the offset in the distance the
@@ -209,8 +224,14 @@ struct EstimatorDiagnostics {
 
 class MultiRateKalmanFilter {
  public:
+  //! The seed's state [p, v, b] and its covariance (what state() gives).
   using Vec = Eigen::Vector3d;
   using Mat = Eigen::Matrix3d;
+  //! The filter's own state [p, v, b, c, c']: the camera's bridge (c, c')
+  //! is pinned at zero, with zero covariance, unless the mode is modelled.
+  static constexpr int kStates = 5;
+  using XVec = Eigen::Matrix<double, kStates, 1>;
+  using XMat = Eigen::Matrix<double, kStates, kStates>;
   static constexpr int kQueueCapacity = 16;
 
   MultiRateKalmanFilter() = default;
@@ -254,9 +275,15 @@ class MultiRateKalmanFilter {
   void tick(double u_prev_n, double z_encoder_m);
 
   //! The modelled camera displacement now [m] (0 without camera_mode_m_per_n).
-  double camera_displacement_m() const { return cam_(0); }
-  const Vec& state() const { return x_; }
-  const Mat& covariance() const { return P_; }
+  double camera_displacement_m() const { return x_(3); }
+  //! [p, v, b] and its covariance.
+  const Vec& state() const { return x3_; }
+  const Mat& covariance() const { return P3_; }
+  //! The whole state [p, v, b, c, c'] and its covariance.
+  const XVec& full_state() const { return x_; }
+  const XMat& full_covariance() const { return P_; }
+  //! The mode is in the state (camera_mode_m_per_n or camera_mode_floor_m > 0, frames not against a fiducial).
+  bool camera_mode_modelled() const { return mode_on_; }
   std::int64_t current_tick() const { return k_; }
   double time_s() const { return static_cast<double>(k_) * p_.h_encoder_s; }
   //! Estimated point-of-interest position in table coordinates [m] (C_v x).
@@ -272,9 +299,10 @@ class MultiRateKalmanFilter {
   const EstimatorDiagnostics& diagnostics() const { return diag_; }
   const VisionOutcome& last_vision_outcome() const { return last_outcome_; }
   const EstimatorParams& params() const { return p_; }
-  const Mat& F() const { return F_; }
-  const Vec& G() const { return G_; }
-  const Mat& Q() const { return Q_; }
+  //! The [p, v, b] blocks of the model.
+  const Mat& F() const { return F3_; }
+  const Vec& G() const { return G3_; }
+  const Mat& Q() const { return Q3_; }
 
  private:
   struct Entry {
@@ -283,27 +311,42 @@ class MultiRateKalmanFilter {
     double reopen_m2 = 0.0;     //!< added to P_bb in the prediction into k
     double z_raw = 0.0;         //!< encoder sample as received [m], NaN if missing
     double z_e = 0.0;           //!< encoder sample used (after threshold correction), NaN if missing
-    Vec K_e = Vec::Zero();      //!< encoder gain at k
-    Vec x_enc = Vec::Zero();    //!< estimate at k after the encoder update only
-    Mat P_enc = Mat::Zero();
+    XVec K_e = XVec::Zero();    //!< encoder gain at k
+    XVec x_enc = XVec::Zero();  //!< estimate at k after the encoder update only
+    XMat P_enc = XMat::Zero();
     double z_v = 0.0;           //!< vision sample captured at k and fused (NaN if none)
     double dt_v = 0.0;          //!< its mid-exposure minus k h [s] (the row's velocity term)
     double r_v = 0.0;           //!< its R_v [m^2] (with the jitter's term)
-    Eigen::Vector2d cam = Eigen::Vector2d::Zero();  //!< the modelled camera (displacement, velocity) at k
   };
 
   Entry& entry(std::int64_t k) { return history_[static_cast<std::size_t>(k % history_len_)]; }
-  void predict(Vec& x, Mat& P, double u, double reopen_m2) const;
-  //! The vision row for a frame taken dt_s after its tick: [1, dt_s, 1].
-  Vec vision_row(double dt_s) const {
-    return p_.vision_measures_offset ? Vec(0.0, 0.0, 1.0) : Vec(c_v_(0), dt_s, c_v_(2));
+  void predict(XVec& x, XMat& P, double u, double reopen_m2) const;
+  //! The vision row for a frame taken dt_s after its tick: [1, dt_s, 1, m, m dt_s],
+  //! m = 1 when the camera's mode is in the state; against a fiducial [0, 0, 1, 0, 0].
+  XVec vision_row(double dt_s) const {
+    XVec c = XVec::Zero();
+    if (p_.vision_measures_offset) {
+      c(2) = 1.0;
+    } else {
+      c << 1.0, dt_s, 1.0, 0.0, 0.0;
+      if (mode_on_) c.tail<2>() << 1.0, dt_s;
+    }
+    return c;
   }
   //! Scalar update; returns the gain.  c is a row of C_e or C_v.
-  static Vec scalar_update(Vec& x, Mat& P, const Vec& c, double z, double R);
+  XVec scalar_update(XVec& x, XMat& P, const XVec& c, double z, double R) const;
+  //! state() and covariance(): the [p, v, b] blocks after a change.
+  void publish() {
+    x3_ = x_.head<3>();
+    P3_ = P_.topLeftCorner<3, 3>();
+  }
   void encoder_update(Entry& e);
   void process_vision(const VisionSample& s, bool threshold_fired);
   //! Returns C_v K*, the frame's weight on the POI estimate.
-  double fuse_larsen(std::int64_t s, double z, double S, const Vec& PsCt);  // (PsCt: P_s c^T of the frame's row)
+  double fuse_larsen(std::int64_t s, double z, double S, const XVec& PsCt);  // (PsCt: P_s c^T of the frame's row)
+  //! M P_s c^T on the leading N states, M = prod_{j=s+1..k} (I - K_e,j C_e) F, applied to the vector.
+  template <int N>
+  XVec larsen_transport(std::int64_t s, const XVec& PsCt);
   void fuse_repropagate(std::int64_t s, double z, double dt_s, double R);
   //! Returns true on an alarm (and schedules the re-open).
   bool update_change_detector(double nu, double S);
@@ -317,14 +360,15 @@ class MultiRateKalmanFilter {
   }
 
   EstimatorParams p_;
-  Mat F_ = Mat::Identity();
-  Vec G_ = Vec::Zero();
-  Mat Q_ = Mat::Zero();
-  Vec c_e_ = Vec(1.0, 0.0, 0.0);
-  Vec c_v_ = Vec(1.0, 0.0, 1.0);
-  Eigen::Matrix2d cam_F_ = Eigen::Matrix2d::Identity();  //!< the camera mode, discretised
-  Eigen::Vector2d cam_G_ = Eigen::Vector2d::Zero();      //!< per newton (camera_mode_m_per_n folded in)
-  Eigen::Vector2d cam_ = Eigen::Vector2d::Zero();        //!< its state now
+  XMat F_ = XMat::Identity();
+  XVec G_ = XVec::Zero();
+  XMat Q_ = XMat::Zero();
+  Mat F3_ = Mat::Identity();
+  Vec G3_ = Vec::Zero();
+  Mat Q3_ = Mat::Zero();
+  XVec c_e_ = (XVec() << 1.0, 0.0, 0.0, 0.0, 0.0).finished();
+  XVec c_v_ = (XVec() << 1.0, 0.0, 1.0, 0.0, 0.0).finished();  //!< the point of interest: p + b
+  bool mode_on_ = false;  //!< the camera's mode (c, c') is in the state
   double R_e_ = 0.0, R_v_ = 0.0;
   double gate_nis_ = 0.0;
   double threshold_m_ = 0.0;
@@ -332,8 +376,10 @@ class MultiRateKalmanFilter {
   std::int64_t hv_ticks_ = 1;   //!< h_v of eq. 10
   std::int64_t tau_ticks_ = 0;  //!< tau_v of eq. 11
 
-  Vec x_ = Vec::Zero();
-  Mat P_ = Mat::Identity();
+  XVec x_ = XVec::Zero();
+  XMat P_ = XMat::Identity();
+  Vec x3_ = Vec::Zero();
+  Mat P3_ = Mat::Identity();
   std::int64_t k_ = -1;
   std::int64_t die_epoch_tick_ = 0;
   std::int64_t last_fusion_arrival_tick_ = -1;  //!< Larsen: tick of the last vision fusion

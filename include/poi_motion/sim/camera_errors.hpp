@@ -75,11 +75,6 @@ struct CameraErrorParams {
   void validate(const std::string& prefix = "camera_errors") const;
 };
 
-//! The stationary covariance of a discretised mode x' = F x + G w driven by
-//! unit-variance white w per period (the discrete Lyapunov equation
-//! P = F P F' + G G', by doubling).  The mode must be stable.
-Eigen::Matrix2d mode_stationary_covariance(const Eigen::Matrix2d& F, const Eigen::Vector2d& G);
-
 class CameraErrors {
  public:
   //! Not real-time safe: draws the per-die edges and the per-run and
