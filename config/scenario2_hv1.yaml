@@ -7,6 +7,10 @@ simulation:
   machine: synthetic          # synthetic: exact model + N(0, sigma_vision^2) frames;
                               # full: ODE table + rendered frames + die localiser
                               # (poi_run --machine full overrides this key)
+                              # The camera: no camera_errors section, so the machine's own:
+                              # the synthetic machine's is ideal (its white frames), the full
+                              # machine's the faithful profile with the filter modelled on it
+                              # (estimator.camera_model auto; poi_run --camera ideal for issue 3's)
 
 dies:
   offsets_um: [0, -5, -10, -15, -20]   # Delta_i: die i sits at -(i-1)*pitch + Delta_i

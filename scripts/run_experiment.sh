@@ -18,6 +18,8 @@ run="$POI_REPO/install/poi_motion/lib/poi_motion/poi_run"
 # The same scenario on the synthetic and on the full simulated machine.
 "$run" "$scenario" --machine both --seeds 200 --csv "$out/series_full.csv" "$@" | tee "$out/machines.txt"
 "$run" "$scenario" --machine both --seeds 200 --json "$@" > "$out/machines.json"
+# The full machine's default camera is the faithful one; issue 3's fair camera beside it.
+"$run" "$scenario" --machine full --camera ideal --seeds 200 "$@" | tee "$out/full_ideal.txt"
 # The estimators under the faithful camera with the oracle's floor (issue 14);
 # one run's vision error by source and its estimate, for the report.
 "$POI_REPO/install/poi_motion/lib/poi_motion/poi_camera_study" "$scenario" --seeds 200 \
@@ -42,6 +44,7 @@ echo
 sed -n '/last trial, true point-of-interest error/,/fused vs true/p' "$out/learning.txt"
 echo
 echo "report: $out/table.txt (estimators, per-die tables), $out/machines.txt (synthetic vs full machine),"
+echo "        $out/full_ideal.txt (the full machine with the ideal camera),"
 echo "        $out/ros/table.txt, $out/ros/trial_summary.csv, $out/ros/run.bag (the ROS run),"
 echo "        $out/metrics.json, $out/machines.json, $out/series.csv, $out/series_full.csv (time series, SI units),"
 echo "        $out/learning.txt, $out/learning/ (seed 001 learning trials: CSV, theta, learning.mat)"

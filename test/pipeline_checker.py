@@ -290,8 +290,11 @@ class Pipeline(unittest.TestCase):
         self.assertEqual(len(self.summaries), len(ref))
         self.assertGreater(len(ref), 1)
         live, bagged = self.live_last, self.summaries[-1]
-        self.assertEqual((live.die, live.sse_m, live.mae_m, live.st_s, live.frames),
-                         (bagged.die, bagged.sse_m, bagged.mae_m, bagged.st_s, bagged.frames), "live vs bagged summary")
+        # NaN (a die that never settled) is equal to NaN here: the same message, live and bagged.
+        def fields(m):
+            return tuple("nan" if isinstance(x, float) and math.isnan(x) else x
+                         for x in (m.die, m.sse_m, m.mae_m, m.st_s, m.frames))
+        self.assertEqual(fields(live), fields(bagged), "live vs bagged summary")
         s = self.series
         est = by_tick(self.msgs["/state_estimate"], "/state_estimate")
         truth = by_tick(self.msgs["/sim/truth"], "/sim/truth")
@@ -299,11 +302,17 @@ class Pipeline(unittest.TestCase):
             print("die %d: ROS SSE %.17g m MAE %.17g m ST %.6g ms; poi_run SSE %s um MAE %s um ST %s ms" % (
                 m.die, m.sse_m, m.mae_m, m.st_s * 1e3, r["sse_um"], r["mae_um"], r["st_ms"]))
             self.assertEqual(m.die, r["die"])
-            for v in (m.sse_m, m.mae_m, m.st_s):
+            for v in (m.sse_m, m.mae_m):
                 self.assertTrue(math.isfinite(v), "die %d: %r" % (m.die, v))
             self.assertEqual(m.sse_m * 1e6, r["sse_um"], "die %d SSE" % m.die)
             self.assertEqual(m.mae_m * 1e6, r["mae_um"], "die %d MAE" % m.die)
-            self.assertEqual(m.st_s * 1e3, r["st_ms"], "die %d settling time" % m.die)
+            # A die that never settles (inside +-1 um to its end: the faithful
+            # camera's per-die error can keep it out) is NaN here and null in
+            # poi_run's JSON; otherwise the same double.
+            if r["st_ms"] is None:
+                self.assertTrue(math.isnan(m.st_s), "die %d: poi_run never settled, ROS %r" % (m.die, m.st_s))
+            else:
+                self.assertEqual(m.st_s * 1e3, r["st_ms"], "die %d settling time" % m.die)
             ticks = np.flatnonzero(s["die"] == m.die)
             for name, zt, zh in (("poi_run series", s["z_true_m"][ticks], s["z_hat_m"][ticks]),
                                  ("bag", [die_position(truth[k], m.die) for k in ticks],

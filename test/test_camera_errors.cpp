@@ -280,11 +280,12 @@ TEST(CameraErrors, TheMachineAddsThemToWhatItMeasures) {
 
 namespace {
 
-//! The full machine at rest, die 4 (of 8) under the camera: every frame
-//! rendered and localised; the errors against the true die position [m].
+//! The full machine at rest with the ideal camera, die 4 (of 8) under the
+//! camera: every frame rendered and localised; the errors against the true
+//! die position [m].
 std::vector<double> full_machine_errors(const std::string& sensors) {
-  Scenario sc = parse_scenario("simulation: {machine: full}\ndies: {offsets_um: [20, 15, 10, 5, 0, 5, 10, 15]}\n" +
-                               sensors);
+  Scenario sc = parse_scenario("simulation: {machine: full}\ndies: {offsets_um: [20, 15, 10, 5, 0, 5, 10, 15]}\n"
+                               "camera_errors: {profile: ideal}\n" + sensors);
   SimulatedMachine m(sc, 7);
   DieLocalizer loc(sc.localizer);
   cv::Mat frame;
@@ -316,6 +317,7 @@ TEST(CameraErrors, SigmaVisionAndOutliersActOnTheFullMachine) {
   for (double e : plain) ASSERT_TRUE(std::isfinite(e));
   EXPECT_LT(sample_std(plain), 0.2e-6);  // the rendered frame's own noise (~0.04 um)
   EXPECT_FALSE(parse_scenario("simulation: {machine: full}\ndies: {offsets_um: [0]}\n").sigma_vision_given);
+  const std::string ideal_full = "simulation: {machine: full}\ndies: {offsets_um: [0]}\ncamera_errors: {profile: ideal}\n";
 
   const std::vector<double> noisy = full_machine_errors("sensors: {sigma_vision_um: 2.0, outlier_probability: 0.2}\n");
   ASSERT_EQ(noisy.size(), 400u);
@@ -338,11 +340,9 @@ TEST(CameraErrors, SigmaVisionAndOutliersActOnTheFullMachine) {
   EXPECT_LT(outliers, 112);
   // The white noise: sigma 2 um (+-15 %: the standard error on ~320 frames is 4 %).
   EXPECT_NEAR(sample_std(inliers), 2.0e-6, 0.3e-6);
-  const Scenario sc = parse_scenario("simulation: {machine: full}\ndies: {offsets_um: [0]}\n"
-                                     "sensors: {sigma_vision_um: 2.0}\n");
+  const Scenario sc = parse_scenario(ideal_full + "sensors: {sigma_vision_um: 2.0}\n");
   EXPECT_NEAR(sc.estimator.sigma_vision_m, std::hypot(sc.localizer_sigma_m, 2.0e-6), 1e-15);
-  EXPECT_NEAR(parse_scenario("simulation: {machine: full}\ndies: {offsets_um: [0]}\n").estimator.sigma_vision_m,
-              0.05e-6, 1e-15);
+  EXPECT_NEAR(parse_scenario(ideal_full).estimator.sigma_vision_m, 0.05e-6, 1e-15);
   // estimator.sigma_vision_um: the filter's R_v on either machine (poi_run --machine switches keep it).
   Scenario o = parse_scenario("dies: {offsets_um: [0]}\nestimator: {sigma_vision_um: 3.0, vision_stamp_offset_us: 25}\n");
   EXPECT_NEAR(o.estimator.sigma_vision_m, 3e-6, 1e-15);
@@ -351,6 +351,81 @@ TEST(CameraErrors, SigmaVisionAndOutliersActOnTheFullMachine) {
   EXPECT_NEAR(o.estimator.sigma_vision_m, 3e-6, 1e-15);
   o.set_machine(Machine::kSynthetic);
   EXPECT_NEAR(o.estimator.sigma_vision_m, 3e-6, 1e-15);
+}
+
+// GIVEN a file that names no camera profile WHEN the machine is chosen THEN
+// the synthetic machine has the ideal camera (its frames the seed's white
+// noise, the seed's filter) and the full machine the faithful one with the
+// filter modelled on it (R_v what stays white per frame, the camera keys from
+// camera_errors); the file's camera_errors keys sit on either profile, a
+// profile in the file or --camera holds on both machines, and the camera keys
+// set by hand (or estimator.camera_model: white) keep the white filter.
+TEST(CameraErrors, TheFullMachinesDefaultCameraIsTheFaithfulOne) {
+  Scenario sc = parse_scenario("dies: {offsets_um: [0, 0]}\ncamera_errors: {edge_die_um: 1.5}\n");
+  EXPECT_TRUE(sc.camera_errors_by_machine);
+  EXPECT_TRUE(sc.camera_errors.ideal() == false);  // the file's edge on the ideal profile
+  EXPECT_EQ(sc.camera_errors.vibration_m_per_n, 0.0);
+  EXPECT_DOUBLE_EQ(sc.camera_errors.edge_die_sigma_m, 1.5e-6);
+  sc = parse_scenario("dies: {offsets_um: [0, 0]}\n");
+  EXPECT_TRUE(sc.camera_errors.ideal());
+  EXPECT_FALSE(sc.camera_modelled());
+  EXPECT_DOUBLE_EQ(sc.estimator.sigma_vision_m, 3.5e-6);
+  EXPECT_EQ(sc.estimator.camera_mode_m_per_n, 0.0);
+  sc.set_machine(Machine::kFull);
+  const CameraErrorParams f = CameraErrorParams::faithful(sc.camera.exposure_s);
+  EXPECT_EQ(sc.camera_errors.vibration_m_per_n, f.vibration_m_per_n);
+  EXPECT_EQ(sc.camera_errors.edge_die_sigma_m, f.edge_die_sigma_m);
+  EXPECT_TRUE(sc.camera_modelled());
+  const EstimatorParams& ep = sc.estimator;
+  EXPECT_EQ(ep.camera_mode_m_per_n, f.vibration_m_per_n);
+  EXPECT_EQ(ep.camera_mode_hz, f.vibration_hz);
+  EXPECT_EQ(ep.camera_mode_floor_m, f.vibration_floor_m);
+  EXPECT_EQ(ep.vision_stamp_offset_s, f.stamp_offset_s);
+  EXPECT_EQ(ep.vision_jitter_s, f.trigger_jitter_s);
+  EXPECT_EQ(ep.bias_random_walk_m_per_sqrt_s, f.drift_random_walk_m_per_sqrt_s);
+  EXPECT_GT(ep.field_random_walk_m_per_sqrt_m, 0.0);
+  // R_v: the per-frame edge and the localiser's own accuracy, in quadrature.
+  EXPECT_NEAR(ep.sigma_vision_m, std::hypot(f.edge_frame_sigma_m, sc.localizer_sigma_m), 1e-15);
+  // Back on the synthetic machine: the ideal camera and the file's filter again.
+  sc.set_machine(Machine::kSynthetic);
+  EXPECT_TRUE(sc.camera_errors.ideal());
+  EXPECT_EQ(sc.estimator.camera_mode_m_per_n, 0.0);
+  EXPECT_EQ(sc.estimator.vision_jitter_s, 0.0);
+  EXPECT_EQ(sc.estimator.bias_random_walk_m_per_sqrt_s, 0.0);
+  EXPECT_DOUBLE_EQ(sc.estimator.sigma_vision_m, 3.5e-6);
+  // A profile named (in the file or by poi_run --camera) holds on both machines.
+  sc.select_camera_profile("ideal");
+  sc.set_machine(Machine::kFull);
+  EXPECT_TRUE(sc.camera_errors.ideal());
+  EXPECT_DOUBLE_EQ(sc.estimator.sigma_vision_m, sc.localizer_sigma_m);
+  EXPECT_THROW(sc.select_camera_profile("real"), ConfigError);
+  Scenario named = parse_scenario("dies: {offsets_um: [0]}\ncamera_errors: {profile: faithful}\n");
+  EXPECT_FALSE(named.camera_errors_by_machine);
+  EXPECT_TRUE(named.camera_modelled());  // auto: a camera with errors is modelled on either machine
+  // The camera keys by hand: the white filter with them, on the full machine too.
+  Scenario hand = parse_scenario("simulation: {machine: full}\ndies: {offsets_um: [0]}\n"
+                                 "estimator: {vision_jitter_us: 3}\n");
+  EXPECT_FALSE(hand.camera_modelled());
+  EXPECT_FALSE(hand.camera_errors.ideal());
+  EXPECT_DOUBLE_EQ(hand.estimator.vision_jitter_s, 3e-6);
+  EXPECT_EQ(hand.estimator.camera_mode_m_per_n, 0.0);
+  Scenario white = parse_scenario("simulation: {machine: full}\ndies: {offsets_um: [0]}\n"
+                                  "estimator: {camera_model: white}\n");
+  EXPECT_FALSE(white.camera_modelled());
+  EXPECT_DOUBLE_EQ(white.estimator.sigma_vision_m, white.localizer_sigma_m);
+  // Modelled and a camera key by hand: refused, naming both.
+  try {
+    parse_scenario("dies: {offsets_um: [0]}\nestimator: {camera_model: modelled, camera_mode_hz: 90}\n");
+    ADD_FAILURE() << "not refused";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("estimator.camera_mode_hz"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("camera_model"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(parse_scenario("dies: {offsets_um: [0]}\nestimator: {camera_model: coloured}\n"), ConfigError);
+  // The fiducial: on the synthetic machine the frames measure the offset; the full machine refuses it.
+  Scenario fid = parse_scenario("dies: {offsets_um: [0]}\ncamera_errors: {fiducial: true}\n");
+  EXPECT_TRUE(fid.estimator.vision_measures_offset);
+  EXPECT_THROW(fid.set_machine(Machine::kFull), ConfigError);
 }
 
 // The estimator's camera mode (estimator.camera_mode_*): the bridge driven

@@ -297,11 +297,13 @@ TEST(ClosedLoop, IlcFromTheSmoothedDieEstimate) {
 }
 
 // GIVEN the full simulated machine (ODE table, rendered frames, sub-pixel
-// localiser) WHEN Scenario 1 runs THEN every frame is localised, the dies land
-// far inside the synthetic camera's floor, and the run is deterministic.
+// localiser) with the ideal camera WHEN Scenario 1 runs THEN every frame is
+// localised, the dies land far inside the synthetic camera's floor, and the
+// run is deterministic.
 TEST(ClosedLoop, FullMachineLocalisesEveryFrame) {
   Scenario sc = load_scenario(kConfig + "scenario1_hv1.yaml");
   sc.set_machine(Machine::kFull);
+  sc.select_camera_profile("ideal");
   const RunResult a = run(sc, 3, true), b = run(sc, 3, false);
   EXPECT_EQ(a.vision_status[static_cast<std::size_t>(DieStatus::kFound)], 250u);
   EXPECT_GE(a.diagnostics.frames_fused, 245u);
@@ -322,9 +324,41 @@ TEST(ClosedLoop, FullMachineLocalisesEveryFrame) {
   EXPECT_GT(a.timing.localize_s, 0.0);
 }
 
+// GIVEN the full machine's default camera (the faithful profile) WHEN
+// Scenario 1 runs THEN every frame is still localised and, the filter being
+// modelled on the camera (estimator.camera_model auto), fused: its NIS is
+// that of a consistent filter, not the 0.2-0.35 of a filter that takes the
+// camera's 3.5 um for white; no supervisor event; the dies end within the
+// camera's error (what no filter removes: the per-die edge and the drift's
+// offset, 2.7 um 1 sigma), and the run is deterministic.
+TEST(ClosedLoop, FullMachineDefaultsToTheFaithfulCamera) {
+  Scenario sc = load_scenario(kConfig + "scenario1_hv1.yaml");
+  sc.set_machine(Machine::kFull);
+  ASSERT_FALSE(sc.camera_errors.ideal());
+  ASSERT_TRUE(sc.camera_modelled());
+  const RunResult a = run(sc, 3, true), b = run(sc, 3, false);
+  EXPECT_EQ(a.vision_status[static_cast<std::size_t>(DieStatus::kFound)], 250u);
+  EXPECT_GE(a.diagnostics.frames_fused, 245u);
+  const double nis = a.diagnostics.nis_sum / static_cast<double>(a.diagnostics.frames_fused);
+  std::printf("full machine, faithful camera, seed 3: %llu frames fused, mean NIS %.3f, SSE um:",
+              static_cast<unsigned long long>(a.diagnostics.frames_fused), nis);
+  for (const DieMetrics& m : a.dies) std::printf(" %.3f", m.sse_m * 1e6);
+  std::printf("\n");
+  EXPECT_GT(nis, 0.6);
+  EXPECT_LT(nis, 1.6);
+  EXPECT_EQ(a.first_fault_tick, -1);
+  EXPECT_EQ(a.learning_skipped, 0u);
+  EXPECT_EQ(a.updates_refused, 0u);
+  for (std::size_t d = 0; d < a.dies.size(); ++d) {
+    EXPECT_LT(a.dies[d].sse_m, 12e-6) << "die " << d + 1;  // 3.5 sigma of 3.5 um
+    EXPECT_EQ(a.dies[d].sse_m, b.dies[d].sse_m) << "same seed, same numbers";
+  }
+  expect_finite(a);
+}
+
 TEST(ClosedLoop, FullMachineWithFrictionAndFlexibleTable) {
   Scenario sc = scenario1(
-      "simulation: {machine: full}\nsensors: {h_vision_ms: 8}\n"
+      "simulation: {machine: full}\ncamera_errors: {profile: ideal}\nsensors: {h_vision_ms: 8}\n"
       "table: {coulomb_friction_n: 1.0, flexible: true}\n"
       "disturbances: {drift_um_per_s: 20, vibration_amplitude_um: 0.2, vibration_frequency_hz: 150}\n");
   const RunResult r = run(sc, 1, true);

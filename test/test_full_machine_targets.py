@@ -1,6 +1,8 @@
 #!/usr/bin/python3
 """Issue 3's targets on the full simulated machine (ODE table, rendered frames,
-sub-pixel localiser on the default, fair camera): the Monte Carlo mean beats
+sub-pixel localiser on the fair camera of issue 3, the ideal camera profile:
+poi_run --camera ideal, since the machine's default is the faithful camera of
+issue 14, whose per-die errors no filter removes): the Monte Carlo mean beats
 every SSE and MAE cell of the seed's Table I and the median settling time
 beats every ST cell, at h_vision = 1 ms and 8 ms, for both scenarios.
 
@@ -12,7 +14,7 @@ of every die must lie within K_SE standard errors of the reference (see
 MeasuredStatistics below for the standard errors and K_SE).
 
 CI runs SEEDS seeds per setting to stay quick; the closing note gives the
-200-seed tables (poi_run CONFIG --machine both --seeds 200).
+200-seed tables (poi_run CONFIG --machine both --camera ideal --seeds 200).
 
 usage: test_full_machine_targets.py PATH/TO/poi_run CONFIG_DIR
        test_full_machine_targets.py PATH/TO/poi_run CONFIG_DIR --regenerate [BLOCKS]
@@ -55,7 +57,8 @@ ST_FLOOR_MS = 0.125
 
 
 def run(cfg, seed=None):
-    cmd = [POI_RUN, os.path.join(CONFIG, cfg + ".yaml"), "--machine", "full", "--seeds", str(SEEDS), "--json"]
+    cmd = [POI_RUN, os.path.join(CONFIG, cfg + ".yaml"), "--machine", "full", "--camera", "ideal",
+           "--seeds", str(SEEDS), "--json"]
     if seed is not None:
         cmd += ["--seed", str(seed)]
     return json.loads(timed_run.run(cmd, timeout=RUN_TIMEOUT_S, capture_output=True).stdout)

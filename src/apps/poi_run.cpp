@@ -64,8 +64,10 @@ std::string json_num(double x) {
 
 void usage() {
   std::fprintf(stderr,
-               "usage: poi_run [scenario.yaml] [--machine synthetic|full|both] [--seed S] [--seeds N] [--compare] [--json] "
-               "[--csv FILE] [--mat FILE] [--print-model] [--print-series-schema]\n");
+               "usage: poi_run [scenario.yaml] [--machine synthetic|full|both] [--camera ideal|faithful] [--seed S] [--seeds N] "
+               "[--compare] [--json] [--csv FILE] [--mat FILE] [--print-model] [--print-series-schema]\n"
+               "  --camera: the camera's error profile with the file's camera_errors keys on it (default: the file's\n"
+               "            camera_errors.profile, else the machine's: ideal on the synthetic, faithful on the full)\n");
 }
 
 std::vector<DieStats> monte_carlo(const Scenario& sc, std::uint64_t seed0, int n) {
@@ -252,7 +254,7 @@ int main(int argc, char** argv) {
   int seeds = 0;
   long long seed_arg = -1;
   bool compare = false, json = false, model = false;
-  std::string machine;
+  std::string machine, camera;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto need = [&](const char* what) -> std::string {
@@ -278,6 +280,12 @@ int main(int argc, char** argv) {
         mat = need("--mat");
       } else if (a == "--machine") {
         machine = need("--machine");
+      } else if (a == "--camera") {
+        camera = need("--camera");
+        if (camera != "ideal" && camera != "faithful") {
+          std::fprintf(stderr, "poi_run: --camera = '%s': must be 'ideal' or 'faithful'\n", camera.c_str());
+          return 2;
+        }
       } else if (a == "--compare") {
         compare = true;
       } else if (a == "--json") {
@@ -304,6 +312,7 @@ int main(int argc, char** argv) {
     Scenario base = load_scenario(path);
     const bool both = machine == "both";
     if (!machine.empty() && !both) base.set_machine(parse_machine(machine, "--machine"));
+    if (!camera.empty()) base.select_camera_profile(camera);
     if (model) {
       print_model(base);
       return 0;
@@ -322,11 +331,19 @@ int main(int argc, char** argv) {
       }
     }
     if (compare) {
-      Variant paper{"paper-faithful: larsen + threshold (Algorithm 4, persistent)", base};
+      // The seed's filters take the frames as white; on a camera with errors
+      // with the seed's R_v (3.5 um, its specification) unless the file says.
+      Scenario seed_filter = base;
+      seed_filter.camera_model = CameraModel::kWhite;
+      if (!seed_filter.camera_errors.ideal() && seed_filter.estimator_sigma_vision_m < 0.0) {
+        seed_filter.estimator_sigma_vision_m = 3.5e-6;
+      }
+      seed_filter.set_machine(seed_filter.machine);
+      Variant paper{"paper-faithful: larsen + threshold (Algorithm 4, persistent)", seed_filter};
       paper.sc.estimator.fusion = DelayedFusion::kLarsen;
       paper.sc.estimator.bias = BiasHandling::kThreshold;
       paper.sc.estimator.gating = false;
-      Variant literal{"paper-literal: larsen + threshold_literal (one Mode-3 sample)", base};
+      Variant literal{"paper-literal: larsen + threshold_literal (one Mode-3 sample)", seed_filter};
       literal.sc.estimator.fusion = DelayedFusion::kLarsen;
       literal.sc.estimator.bias = BiasHandling::kThresholdLiteral;
       literal.sc.estimator.gating = false;
@@ -364,7 +381,9 @@ int main(int argc, char** argv) {
       print_json(all, base, seed);
       return 0;
     }
-    std::printf("%s  (%s, %s machine)\n", base.name.c_str(), base.source.c_str(), to_string(base.machine));
+    std::printf("%s  (%s, %s machine, %s camera, the filter takes it as %s, R_v %.3g um)\n", base.name.c_str(),
+                base.source.c_str(), to_string(base.machine), base.camera_errors.ideal() ? "ideal" : "error-prone",
+                base.camera_modelled() ? "modelled" : "white", base.estimator.sigma_vision_m * 1e6);
     std::printf("h_encoder = %.3f ms, h_vision = %.3f ms, tau_vision = %.3f ms, sigma_vision = %.2f um, %zu dies, "
                 "%.0f ms per iteration\n",
                 base.h_encoder_s * 1e3, base.h_vision_s * 1e3, base.tau_vision_s * 1e3, base.sigma_vision_m * 1e6,

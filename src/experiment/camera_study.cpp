@@ -235,25 +235,13 @@ void write_camera_sources_csv(std::ostream& out, const Scenario& sc, const RunRe
 }
 
 double modelled_sigma_vision_m(const Scenario& sc, bool fiducial) {
-  const CameraErrorParams& ce = sc.camera_errors;
-  const double img = sc.sigma_vision_m;
-  // Without the fiducial the bridge's floor is in the filter's state
-  // (camera_mode_floor_m), not in R_v.
-  const double mark = fiducial ? ce.fiducial_sigma_m : 0.0;
-  return std::sqrt(ce.edge_frame_sigma_m * ce.edge_frame_sigma_m + mark * mark + img * img);
-}
-
-double modelled_field_walk_m_per_sqrt_m(const Scenario& sc, bool fiducial) {
-  const CameraErrorParams& ce = sc.camera_errors;
-  // The residual's structure function over one move (a pitch), D(L) =
-  // 2 sigma^2 (1 - cos(2 pi L / period)) + (scale L)^2, as a walk of D(L)/L
-  // per metre; against a mark `offset` away both places move together and
-  // the difference's periodic part is |2 sin(pi offset / period)| as large.
-  const double L = sc.pitch_m, k = 2.0 * M_PI / ce.calibration_period_m;
-  const double a2 = fiducial ? std::pow(2.0 * std::sin(0.5 * k * ce.fiducial_offset_m), 2) : 1.0;
-  const double D = 2.0 * ce.calibration_sigma_m * ce.calibration_sigma_m * a2 * (1.0 - std::cos(k * L)) +
-                   (fiducial ? 0.0 : std::pow(ce.calibration_scale * L, 2));
-  return std::sqrt(D / L);
+  Scenario m = sc;
+  CameraErrorParams ce = sc.camera_errors;
+  ce.fiducial = fiducial;
+  m.camera_model = CameraModel::kModelled;
+  m.estimator_sigma_vision_m = -1.0;
+  m.set_camera_errors(ce);
+  return m.estimator.sigma_vision_m;
 }
 
 std::vector<CameraStudyVariant> camera_study_variants(const Scenario& base_in) {
@@ -261,19 +249,23 @@ std::vector<CameraStudyVariant> camera_study_variants(const Scenario& base_in) {
   if (base.camera_errors.fiducial) {
     throw ConfigError("camera_errors.fiducial = true: the study adds the fiducial rows itself; give the camera without it");
   }
-  if (base.camera_errors.ideal()) base.camera_errors = CameraErrorParams::faithful(base.camera.exposure_s);
   if (!base.sigma_vision_given) base.sigma_vision_m = base.localizer_sigma_m;  // the full machine's image noise
+  base.machine = Machine::kSynthetic;
+  base.set_camera_errors(base.camera_errors.ideal() ? CameraErrorParams::faithful(base.camera.exposure_s)
+                                                    : base.camera_errors);
   base.estimator.fusion = DelayedFusion::kRepropagate;
   base.estimator.bias = BiasHandling::kAugmented;
-  const CameraErrorParams& ce = base.camera_errors;
   constexpr double kSeedSigma = 3.5e-6;  // the seed's R_v
 
+  // R < 0: the modelled filter (estimator.camera_model 'modelled': its keys
+  // and R_v from the camera, Scenario::set_machine); else white with R_v = R.
   auto make = [&](const std::string& label, double R, bool fiducial, bool oracle) {
     CameraStudyVariant v{label, base, oracle};
-    v.sc.camera_errors.fiducial = fiducial;
-    v.sc.estimator.vision_measures_offset = fiducial;
+    CameraErrorParams ce = base.camera_errors;
+    ce.fiducial = fiducial;
+    v.sc.camera_model = R < 0.0 ? CameraModel::kModelled : CameraModel::kWhite;
     v.sc.estimator_sigma_vision_m = R;
-    v.sc.set_machine(Machine::kSynthetic);
+    v.sc.set_camera_errors(ce);
     return v;
   };
   std::vector<CameraStudyVariant> out;
@@ -282,19 +274,9 @@ std::vector<CameraStudyVariant> camera_study_variants(const Scenario& base_in) {
   out.back().sc.estimator.bias = BiasHandling::kThreshold;
   out.back().sc.estimator.gating = false;
   out.push_back(make("white", kSeedSigma, false, false));
-  out.push_back(make("modelled", modelled_sigma_vision_m(base, false), false, true));
-  EstimatorParams& m = out.back().sc.estimator;
-  m.vision_stamp_offset_s = ce.stamp_offset_s;
-  m.camera_mode_hz = ce.vibration_hz;
-  m.camera_mode_damping = ce.vibration_damping;
-  m.camera_mode_m_per_n = ce.vibration_m_per_n;
-  m.camera_mode_floor_m = ce.vibration_floor_m;
-  m.bias_random_walk_m_per_sqrt_s = ce.drift_random_walk_m_per_sqrt_s;
-  m.vision_jitter_s = ce.trigger_jitter_s;
-  m.field_random_walk_m_per_sqrt_m = modelled_field_walk_m_per_sqrt_m(base, false);
+  out.push_back(make("modelled", -1.0, false, true));
   out.push_back(make("white + fiducial", kSeedSigma, true, false));
-  out.push_back(make("modelled + fiducial", modelled_sigma_vision_m(base, true), true, true));
-  out.back().sc.estimator.field_random_walk_m_per_sqrt_m = modelled_field_walk_m_per_sqrt_m(base, true);
+  out.push_back(make("modelled + fiducial", -1.0, true, true));
   return out;
 }
 

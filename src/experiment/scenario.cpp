@@ -23,15 +23,115 @@ Machine parse_machine(const std::string& s, const std::string& field) {
   throw ConfigError(field + " = '" + s + "': must be one of 'synthetic', 'full'");
 }
 
+const char* to_string(CameraModel m) {
+  switch (m) {
+    case CameraModel::kAuto: return "auto";
+    case CameraModel::kWhite: return "white";
+    case CameraModel::kModelled: return "modelled";
+  }
+  return "?";
+}
+
+namespace {
+
+CameraModel parse_camera_model(const std::string& s, const std::string& field) {
+  for (CameraModel m : {CameraModel::kAuto, CameraModel::kWhite, CameraModel::kModelled}) {
+    if (s == to_string(m)) return m;
+  }
+  throw ConfigError(field + " = '" + s + "': must be one of 'auto', 'white', 'modelled'");
+}
+
+// The estimator's camera keys (what camera_model: modelled sets).
+void copy_camera_keys(const EstimatorParams& from, EstimatorParams& to) {
+  to.vision_stamp_offset_s = from.vision_stamp_offset_s;
+  to.camera_mode_hz = from.camera_mode_hz;
+  to.camera_mode_damping = from.camera_mode_damping;
+  to.camera_mode_m_per_n = from.camera_mode_m_per_n;
+  to.camera_mode_floor_m = from.camera_mode_floor_m;
+  to.bias_random_walk_m_per_sqrt_s = from.bias_random_walk_m_per_sqrt_s;
+  to.vision_jitter_s = from.vision_jitter_s;
+  to.field_random_walk_m_per_sqrt_m = from.field_random_walk_m_per_sqrt_m;
+}
+
+// The field calibration residual's change over one move (a pitch) as a walk
+// in the distance travelled [m/sqrt(m)]: its structure function D(L) =
+// 2 sigma^2 (1 - cos(2 pi L / period)) + (scale L)^2 per metre; against a
+// mark `offset` away both places move together and the difference's periodic
+// part is |2 sin(pi offset / period)| as large (the scale cancels).
+double field_walk_m_per_sqrt_m(const CameraErrorParams& ce, double pitch_m) {
+  const double L = pitch_m, k = 2.0 * M_PI / ce.calibration_period_m;
+  const double a2 = ce.fiducial ? std::pow(2.0 * std::sin(0.5 * k * ce.fiducial_offset_m), 2) : 1.0;
+  const double D = 2.0 * ce.calibration_sigma_m * ce.calibration_sigma_m * a2 * (1.0 - std::cos(k * L)) +
+                   (ce.fiducial ? 0.0 : std::pow(ce.calibration_scale * L, 2));
+  return std::sqrt(D / L);
+}
+
+}  // namespace
+
+double Scenario::white_vision_sigma_m() const {
+  return machine == Machine::kFull ? std::hypot(localizer_sigma_m, full_machine_vision_noise_m()) : sigma_vision_m;
+}
+
+bool Scenario::camera_modelled() const {
+  return camera_model == CameraModel::kModelled ||
+         (camera_model == CameraModel::kAuto && !camera_errors.ideal() && !camera_keys_given);
+}
+
 void Scenario::set_machine(Machine m) {
+  if (camera_errors_by_machine) camera_errors = m == Machine::kFull ? camera_errors_faithful : camera_errors_ideal;
   if (m == Machine::kFull && camera_errors.fiducial) {
     throw ConfigError("camera_errors.fiducial = true: the full machine does not render a fiducial (the synthetic "
                       "machine only)");
   }
   machine = m;
-  estimator.sigma_vision_m = estimator_sigma_vision_m > 0.0 ? estimator_sigma_vision_m
-                             : m == Machine::kFull    ? std::hypot(localizer_sigma_m, full_machine_vision_noise_m())
-                                                      : sigma_vision_m;
+  estimator.vision_measures_offset = camera_errors.fiducial;  // the frames are the die against the mark
+  const double white = white_vision_sigma_m();
+  if (camera_modelled()) {
+    // What can be modelled of the camera, is (README, "the estimators side by
+    // side"): the exposure's stamp, the bridge on the force and its floor as
+    // two states, the drift's walk on the offset, the jitter in R_v, the field
+    // residual as a walk over the travel; R_v is what stays white per frame.
+    if (!camera_keys_derived_) copy_camera_keys(estimator, camera_keys_file_);
+    camera_keys_derived_ = true;
+    const CameraErrorParams& ce = camera_errors;
+    EstimatorParams& ep = estimator;
+    ep.vision_stamp_offset_s = ce.stamp_offset_s;
+    ep.camera_mode_hz = ce.vibration_hz;
+    ep.camera_mode_damping = ce.vibration_damping;
+    ep.camera_mode_m_per_n = ce.vibration_m_per_n;
+    ep.camera_mode_floor_m = ce.vibration_floor_m;
+    // The offset state carries the die's offset plus the drift (camera data
+    // cannot tell them apart), so the drift's walk is the offset's; against a
+    // fiducial the drift cancels.
+    ep.bias_random_walk_m_per_sqrt_s = std::hypot(camera_keys_file_.bias_random_walk_m_per_sqrt_s,
+                                                  ce.fiducial ? 0.0 : ce.drift_random_walk_m_per_sqrt_s);
+    ep.vision_jitter_s = ce.trigger_jitter_s;
+    ep.field_random_walk_m_per_sqrt_m = field_walk_m_per_sqrt_m(ce, pitch_m);
+    const double mark = ce.fiducial ? ce.fiducial_sigma_m : 0.0;
+    ep.sigma_vision_m = estimator_sigma_vision_m > 0.0
+                            ? estimator_sigma_vision_m
+                            : std::sqrt(ce.edge_frame_sigma_m * ce.edge_frame_sigma_m + mark * mark + white * white);
+  } else {
+    if (camera_keys_derived_) copy_camera_keys(camera_keys_file_, estimator);
+    camera_keys_derived_ = false;
+    estimator.sigma_vision_m = estimator_sigma_vision_m > 0.0 ? estimator_sigma_vision_m : white;
+  }
+}
+
+void Scenario::set_camera_errors(const CameraErrorParams& ce) {
+  camera_errors_by_machine = false;
+  camera_errors = ce;
+  set_machine(machine);
+}
+
+void Scenario::select_camera_profile(const std::string& profile) {
+  if (profile == "ideal") {
+    set_camera_errors(camera_errors_ideal);
+  } else if (profile == "faithful") {
+    set_camera_errors(camera_errors_faithful);
+  } else {
+    throw ConfigError("camera profile = '" + profile + "': must be 'ideal' (every source off) or 'faithful'");
+  }
 }
 
 int Scenario::ticks_per_iteration() const {
@@ -92,6 +192,10 @@ void Scenario::validate() const {
   table.validate("table");
   camera.validate("camera");
   camera_errors.validate("camera_errors");
+  if (camera_errors_by_machine) {  // the file's keys on the other machine's profile too
+    camera_errors_ideal.validate("camera_errors");
+    camera_errors_faithful.validate("camera_errors");
+  }
   localizer.validate("localizer");
   require_positive("localizer.sigma_um", localizer_sigma_m);
   estimator.validate("estimator");
@@ -224,30 +328,38 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
 
     // The camera's error from its physical causes: a profile, then any key.
     Section ce(top.get("camera_errors"), "camera_errors");
-    const std::string profile = ce.text("profile", "ideal");
-    if (profile != "ideal" && profile != "faithful") {
+    sc.camera_errors_by_machine = !ce.has("profile");
+    const std::string profile = ce.text("profile", "by machine");
+    if (!sc.camera_errors_by_machine && profile != "ideal" && profile != "faithful") {
       throw ConfigError("camera_errors.profile = '" + profile + "': must be 'ideal' (every source off) or 'faithful'");
     }
-    CameraErrorParams& er = sc.camera_errors;
-    er = profile == "faithful" ? CameraErrorParams::faithful(cp.exposure_s) : CameraErrorParams{};
-    er.vibration_hz = ce.number("vibration_hz", er.vibration_hz, 1.0, 1e-3, 1e4);
-    er.vibration_damping = ce.number("vibration_damping", er.vibration_damping, 1.0, 1e-4, 0.99);
-    er.vibration_m_per_n = ce.number("vibration_nm_per_n", er.vibration_m_per_n, 1e-9, 0.0, 1e6);
-    er.vibration_floor_m = ce.number("vibration_floor_um", er.vibration_floor_m, 1e-6, 0.0, 1e3);
-    er.edge_die_sigma_m = ce.number("edge_die_um", er.edge_die_sigma_m, 1e-6, 0.0, 1e3);
-    er.edge_frame_sigma_m = ce.number("edge_frame_um", er.edge_frame_sigma_m, 1e-6, 0.0, 1e3);
-    er.drift_offset_sigma_m = ce.number("drift_offset_um", er.drift_offset_sigma_m, 1e-6, 0.0, 1e3);
-    er.drift_random_walk_m_per_sqrt_s =
-        ce.number("drift_random_walk_um_per_sqrt_s", er.drift_random_walk_m_per_sqrt_s, 1e-6, 0.0, 1e3);
-    er.calibration_scale = ce.number("calibration_scale_ppm", er.calibration_scale, 1e-6, -1e4, 1e4);
-    er.calibration_sigma_m = ce.number("calibration_um", er.calibration_sigma_m, 1e-6, 0.0, 1e3);
-    er.calibration_period_m = ce.number("calibration_period_um", er.calibration_period_m, 1e-6, 1.0, 1e6);
-    er.stamp_offset_s = ce.number("stamp_offset_us", er.stamp_offset_s, 1e-6, -1e4, 1e4);
-    er.trigger_jitter_s = ce.number("trigger_jitter_us", er.trigger_jitter_s, 1e-6, 0.0, 1e4);
-    er.fiducial = ce.boolean("fiducial", er.fiducial);
-    er.fiducial_offset_m = ce.number("fiducial_offset_um", er.fiducial_offset_m, 1e-6, -1e4, 1e4);
-    er.fiducial_sigma_m = ce.number("fiducial_sigma_um", er.fiducial_sigma_m, 1e-6, 0.0, 1e3);
+    // The file's keys on either profile: the machine's default picks one
+    // (set_machine), poi_run --camera another.
+    for (CameraErrorParams* base : {&sc.camera_errors_ideal, &sc.camera_errors_faithful}) {
+      CameraErrorParams& er = *base;
+      er = base == &sc.camera_errors_faithful ? CameraErrorParams::faithful(cp.exposure_s) : CameraErrorParams{};
+      er.vibration_hz = ce.number("vibration_hz", er.vibration_hz, 1.0, 1e-3, 1e4);
+      er.vibration_damping = ce.number("vibration_damping", er.vibration_damping, 1.0, 1e-4, 0.99);
+      er.vibration_m_per_n = ce.number("vibration_nm_per_n", er.vibration_m_per_n, 1e-9, 0.0, 1e6);
+      er.vibration_floor_m = ce.number("vibration_floor_um", er.vibration_floor_m, 1e-6, 0.0, 1e3);
+      er.edge_die_sigma_m = ce.number("edge_die_um", er.edge_die_sigma_m, 1e-6, 0.0, 1e3);
+      er.edge_frame_sigma_m = ce.number("edge_frame_um", er.edge_frame_sigma_m, 1e-6, 0.0, 1e3);
+      er.drift_offset_sigma_m = ce.number("drift_offset_um", er.drift_offset_sigma_m, 1e-6, 0.0, 1e3);
+      er.drift_random_walk_m_per_sqrt_s =
+          ce.number("drift_random_walk_um_per_sqrt_s", er.drift_random_walk_m_per_sqrt_s, 1e-6, 0.0, 1e3);
+      er.calibration_scale = ce.number("calibration_scale_ppm", er.calibration_scale, 1e-6, -1e4, 1e4);
+      er.calibration_sigma_m = ce.number("calibration_um", er.calibration_sigma_m, 1e-6, 0.0, 1e3);
+      er.calibration_period_m = ce.number("calibration_period_um", er.calibration_period_m, 1e-6, 1.0, 1e6);
+      er.stamp_offset_s = ce.number("stamp_offset_us", er.stamp_offset_s, 1e-6, -1e4, 1e4);
+      er.trigger_jitter_s = ce.number("trigger_jitter_us", er.trigger_jitter_s, 1e-6, 0.0, 1e4);
+      er.fiducial = ce.boolean("fiducial", er.fiducial);
+      er.fiducial_offset_m = ce.number("fiducial_offset_um", er.fiducial_offset_m, 1e-6, -1e4, 1e4);
+      er.fiducial_sigma_m = ce.number("fiducial_sigma_um", er.fiducial_sigma_m, 1e-6, 0.0, 1e3);
+    }
     ce.finish();
+    sc.camera_errors = profile == "faithful" || (sc.camera_errors_by_machine && sc.machine == Machine::kFull)
+                           ? sc.camera_errors_faithful
+                           : sc.camera_errors_ideal;
 
     Section loc(top.get("localizer"), "localizer");
     LocalizerParams& lp = sc.localizer;
@@ -281,6 +393,16 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
     ep.field_random_walk_m_per_sqrt_m = es.number("field_random_walk_um_per_sqrt_mm", ep.field_random_walk_m_per_sqrt_m,
                                                   1e-6 / std::sqrt(1e-3), 0.0, 1e4);
     ep.vision_jitter_s = es.number("vision_jitter_us", ep.vision_jitter_s, 1e-6, 0.0, 1e4);
+    sc.camera_model = parse_camera_model(es.text("camera_model", to_string(sc.camera_model)), "estimator.camera_model");
+    for (const char* key : {"vision_stamp_offset_us", "camera_mode_hz", "camera_mode_damping", "camera_mode_nm_per_n",
+                            "camera_mode_floor_um", "field_random_walk_um_per_sqrt_mm", "vision_jitter_us"}) {
+      if (!es.has(key)) continue;
+      sc.camera_keys_given = true;
+      if (sc.camera_model == CameraModel::kModelled) {
+        throw ConfigError(std::string("estimator.") + key + ": set from camera_errors by estimator.camera_model = "
+                          "'modelled'; give camera_model 'white' to set the camera keys by hand");
+      }
+    }
     // The filter's R_v when it should not be the machine's (a camera whose
     // error the machine's key does not say: camera_errors' faithful profile).
     sc.estimator_sigma_vision_m = es.number("sigma_vision_um", -1e-6, 1e-6, 1e-6, 1e4);
@@ -321,8 +443,7 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
       throw ConfigError("camera_errors.fiducial = true: needs estimator.bias 'augmented' (the frames then measure the "
                         "die's offset, a state of the filter), not '" + std::string(to_string(ep.bias)) + "'");
     }
-    ep.vision_measures_offset = sc.camera_errors.fiducial;  // the frames are the die against the mark
-    sc.set_machine(sc.machine);  // R_v: the noise of what the filter receives
+    sc.set_machine(sc.machine);  // R_v: the noise of what the filter receives (and the camera's model)
     ep.sigma_force_n = sc.force_noise_n;
     if (sc.tau_vision_jitter_s > 0.0 && ep.history_s == 0.0) {
       ep.history_s = 2.0 * (sc.tau_vision_s + sc.tau_vision_jitter_s) + 2.0 * sc.h_vision_s + 2e-3;

@@ -4,5 +4,9 @@
 name: "60 dies, h_vision = 1 ms (vision restart test)"
 seed: 1
 simulation: {machine: full}
+# The ideal camera: these tests tell a fused die from an encoder-only one by
+# its SSE (well under 1 um fused, the offset's 5 um steps without); the
+# faithful camera's per-die errors (2.7 um, 1 sigma) would hide the difference.
+camera_errors: {profile: ideal}
 dies: {offsets_um: [20, 15, 10, 5, 0, 5, 10, 15, 20, 15, 10, 5, 0, 5, 10, 15, 20, 15, 10, 5, 0, 5, 10, 15, 20, 15, 10, 5, 0, 5, 10, 15, 20, 15, 10, 5, 0, 5, 10, 15, 20, 15, 10, 5, 0, 5, 10, 15, 20, 15, 10, 5, 0, 5, 10, 15, 20, 15, 10, 5]}
 sensors: {h_vision_ms: 1.0}

@@ -108,11 +108,9 @@ struct CameraStudyVariant {
 };
 std::vector<CameraStudyVariant> camera_study_variants(const Scenario& base);
 
-//! R_v of the modelled rows [m]: what stays white per frame.
+//! R_v of the modelled rows [m]: what stays white per frame (the per-frame edge,
+//! the mark's own noise with the fiducial, and the machine's white part).
 double modelled_sigma_vision_m(const Scenario& sc, bool fiducial);
-//! Their field walk [m/sqrt(m)]: the calibration residual's change over one
-//! move (a pitch) as a random walk in the distance travelled.
-double modelled_field_walk_m_per_sqrt_m(const Scenario& sc, bool fiducial);
 
 struct CameraStudyRow {
   std::string label;

@@ -30,6 +30,14 @@ struct SlipEvent {
   double amount_m = 0.0;  //!< change of the die's offset [m]
 };
 
+//! How the filter takes the camera's error (estimator.camera_model).
+enum class CameraModel {
+  kAuto,      //!< kModelled when the camera has error sources and the file sets none of the camera keys, else kWhite
+  kWhite,     //!< frames as white noise of R_v, with the file's estimator keys (the seed's filter)
+  kModelled,  //!< the camera's model from camera_errors: R_v and the stamp, mode, floor, jitter, drift and field keys
+};
+const char* to_string(CameraModel m);
+
 //! Which machine the closed loop runs on.
 enum class Machine {
   kSynthetic,  //!< exact ZOH plant, vision = true die position + N(0, sigma_vision^2)
@@ -82,7 +90,17 @@ struct Scenario {
   Machine machine = Machine::kSynthetic;
   TableParams table;                     //!< full machine: the ODE table (plant fields from `plant`)
   CameraParams camera;                   //!< full machine: the renderer
-  CameraErrorParams camera_errors;       //!< the camera's error from its physical causes (both machines; ideal by default)
+  //! The camera's error from its physical causes, in effect (both machines).  With
+  //! camera_errors.profile absent from the file it is the machine's camera, chosen by
+  //! set_machine: ideal on the synthetic machine (its frames are the seed's white
+  //! sensors.sigma_vision_um), faithful on the full machine (the camera of a real bonder).
+  CameraErrorParams camera_errors;
+  bool camera_errors_by_machine = false;     //!< camera_errors.profile is not in the file
+  CameraErrorParams camera_errors_ideal;     //!< the file's camera_errors keys on the ideal profile
+  CameraErrorParams camera_errors_faithful;  //!< and on the faithful one
+  //! estimator.camera_model (resolved by set_machine for the camera in effect).
+  CameraModel camera_model = CameraModel::kAuto;
+  bool camera_keys_given = false;  //!< the file sets one of the estimator's camera keys by hand
   LocalizerParams localizer;             //!< full machine: the die localiser
   double localizer_sigma_m = 0.05e-6;    //!< full machine: the localiser's accuracy (bench_vision: 0.043 um), the filter's R_v
                                          //!< (with sensors.sigma_vision_um given: sqrt(localizer^2 + sigma_vision^2))
@@ -104,9 +122,26 @@ struct Scenario {
   SupervisorParams supervisor;  //!< the `supervisor:` section (limits, watchdogs, safe stop)
   SeedTable seed_table;
 
-  //! Selects the machine; the filter's R_v follows (sigma_vision on the
-  //! synthetic machine, the localiser's accuracy on the full one).
+ private:
+  //! The estimator's camera keys as the file gave them, while set_machine has derived them.
+  EstimatorParams camera_keys_file_;
+  bool camera_keys_derived_ = false;
+ public:
+
+  //! Selects the machine, and with it the machine's camera when the file names
+  //! no profile; the filter's R_v follows (sigma_vision on the synthetic machine,
+  //! the localiser's accuracy on the full one), and with the camera modelled
+  //! (camera_modelled()) the filter's camera keys are set from camera_errors.
   void set_machine(Machine m);
+  //! Sets the camera explicitly (no longer the machine's default) and re-applies set_machine.
+  void set_camera_errors(const CameraErrorParams& ce);
+  //! The file's camera_errors keys on the named profile ("ideal" or "faithful"); throws ConfigError.
+  void select_camera_profile(const std::string& profile);
+  //! The filter models the camera: camera_model, resolved for the camera in effect.
+  bool camera_modelled() const;
+  //! The white part of the frames' error on this machine [m]: sensors.sigma_vision_um on the synthetic
+  //! machine, the localiser's accuracy and the added noise in quadrature on the full one.
+  double white_vision_sigma_m() const;
   int ticks_per_iteration() const;
   //! The controller's parameters (the estimator's sensor fields filled from the above).
   PoiControllerParams controller_params() const;
