@@ -226,6 +226,9 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
   # poi_rt_loop (issue 13): a short wall-clock run scores every die from its lock-free telemetry.
   add_test(NAME test_rt_loop COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_rt_loop.py
            $<TARGET_FILE:poi_rt_loop> ${CMAKE_CURRENT_SOURCE_DIR}/config/scenario1_hv1.yaml)
+  # Command lines (issue 16): numbers read whole, --help answered, unknown options refused.
+  add_test(NAME test_command_lines COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_command_lines.py
+           ${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION} ${CMAKE_CURRENT_SOURCE_DIR}/config/scenario1_hv1.yaml)
   # Network isolation (issue 12): a launch through run_launch.py listens in a namespace of its own, unreachable
   # from outside it; POI_MOTION_NETWORK=host, the control, is reachable.
   add_test(NAME test_network_isolation

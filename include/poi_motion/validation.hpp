@@ -30,4 +30,11 @@ void require_positive(const std::string& field, double value);
 void require_non_negative(const std::string& field, double value);
 void require_in_range(const std::string& field, double value, double lo, double hi);  // lo <= v <= hi
 
+//! A command-line value read whole: "5abc", "2.9" or "1e308" for a count or a
+//! seed is refused, not read as 5, 2 or 1.  Throws ConfigError
+//! "<option> = '<text>': must be a whole number in [lo, hi]".
+long long parse_whole_arg(const std::string& option, const std::string& text, long long lo, long long hi);
+//! The same for a number: finite, the whole text, lo <= v <= hi.
+double parse_number_arg(const std::string& option, const std::string& text, double lo, double hi);
+
 }  // namespace poi_motion

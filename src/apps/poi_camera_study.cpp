@@ -39,15 +39,12 @@ void usage() {
 
 //! The whole text as a whole number in [lo, hi], or exit 2 naming the option.
 long long whole(const std::string& option, const std::string& text, long long lo, long long hi) {
-  char* end = nullptr;
-  errno = 0;
-  const long long v = std::strtoll(text.c_str(), &end, 10);
-  if (text.empty() || *end != '\0' || errno != 0 || v < lo || v > hi) {
-    std::fprintf(stderr, "poi_camera_study: %s = '%s': must be a whole number in [%lld, %lld]\n", option.c_str(),
-                 text.c_str(), lo, hi);
+  try {
+    return parse_whole_arg(option, text, lo, hi);
+  } catch (const ConfigError& e) {
+    std::fprintf(stderr, "poi_camera_study: %s\n", e.what());
     std::exit(2);
   }
-  return v;
 }
 
 void print_table(const CameraStudyResult& r, const char* title, double scale, const char* unit,

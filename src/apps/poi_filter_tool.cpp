@@ -28,6 +28,7 @@
 #include <string>
 #include <vector>
 
+#include "poi_motion/validation.hpp"
 #include "poi_motion/estimation/complementary_filter.hpp"
 
 namespace {
@@ -64,9 +65,10 @@ struct UsageError {};
 std::vector<double> run_job(const std::vector<std::string>& args, const std::vector<double>& x) {
   if (args.size() < 4) throw UsageError{};
   const std::string& cmd = args[0];
-  const int order = std::atoi(args[1].c_str());
-  const double cutoff = std::strtod(args[2].c_str(), nullptr);
-  const double fs = std::strtod(args[3].c_str(), nullptr);
+  // Read whole ("4x" is no order); the filters check their own ranges.
+  const int order = static_cast<int>(poi_motion::parse_whole_arg("ORDER", args[1], -1000000, 1000000));
+  const double cutoff = poi_motion::parse_number_arg("CUTOFF_HZ", args[2], -1e300, 1e300);
+  const double fs = poi_motion::parse_number_arg("FS_HZ", args[3], -1e300, 1e300);
   std::vector<double> out;
   if (cmd == "complementary") {
     poi_motion::ComplementaryFilterParams p;

@@ -15,6 +15,7 @@
 // With --out: learning_trials.csv, theta.csv and learning.mat (every trial's
 // series and every theta_j) in DIR.
 #include <algorithm>
+#include <climits>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -46,12 +47,22 @@ struct Options {
   std::string sections = "123";  //!< which of the three parts to run
 };
 
+constexpr const char* kUsage =
+    "usage: poi_learn [--setup FILE] [--models FILE] [--learning FILE] [--trials J]\n"
+    "                 [--signals encoder,fused,true] [--seed S] [--out DIR] [--quiet] [--sections 123]\n";
+
 [[noreturn]] void usage(const std::string& why) {
-  std::fprintf(stderr,
-               "poi_learn: %s\nusage: poi_learn [--setup FILE] [--models FILE] [--learning FILE] [--trials J]\n"
-               "                 [--signals encoder,fused,true] [--seed S] [--out DIR] [--quiet] [--sections 123]\n",
-               why.c_str());
+  std::fprintf(stderr, "poi_learn: %s\n%s", why.c_str(), kUsage);
   std::exit(2);
+}
+
+//! The whole text as a whole number in [lo, hi], or the usage naming it.
+long long whole_or_usage(const std::string& option, const std::string& text, long long lo, long long hi) {
+  try {
+    return poi_motion::parse_whole_arg(option, text, lo, hi);
+  } catch (const poi_motion::ConfigError& e) {
+    usage(e.what());
+  }
 }
 
 double norm2(const std::vector<double>& x) {
@@ -151,18 +162,19 @@ int main(int argc, char** argv) {
       if (i + 1 >= argc) usage(a + " needs a value");
       return argv[++i];
     };
-    if (a == "--setup") {
+    if (a == "-h" || a == "--help") {
+      std::printf("%s", kUsage);
+      return 0;
+    } else if (a == "--setup") {
       o.setup = value();
     } else if (a == "--models") {
       o.models = value();
     } else if (a == "--learning") {
       o.learning = value();
     } else if (a == "--trials") {
-      o.trials = std::atoi(value().c_str());
-      if (o.trials < 1 || o.trials > 10000) usage("--trials must be in [1, 10000]");
+      o.trials = static_cast<int>(whole_or_usage(a, value(), 1, 10000));
     } else if (a == "--seed") {
-      o.seed = std::atoll(value().c_str());
-      if (o.seed < 0) usage("--seed must be >= 0");
+      o.seed = whole_or_usage(a, value(), 0, LLONG_MAX);
     } else if (a == "--signals") {
       o.signals.clear();
       std::stringstream ss(value());

@@ -21,6 +21,7 @@
 // scored by a non-real-time thread from the telemetry each tick pushes into
 // a lock-free queue (a full queue drops and counts, never blocks), and the
 // process's memory (VmRSS) over the run.
+#include <climits>
 #include <algorithm>
 #include <array>
 #include <atomic>
@@ -140,24 +141,19 @@ int main(int argc, char** argv) {
     };
     try {
       if (a == "--periods") {
-        periods = std::stoll(need());
-        require(periods >= 1 && periods <= 100000000, "--periods", static_cast<double>(periods), "must lie in [1, 1e8]");
+        periods = parse_whole_arg(a, need(), 1, 100000000);
       } else if (a == "--seconds") {
-        seconds = std::stod(need());
-        require_in_range("--seconds", seconds, 1e-3, 86400.0);
+        seconds = parse_number_arg(a, need(), 1e-3, 86400.0);
       } else if (a == "--priority") {
-        ro.priority = std::stoi(need());
+        ro.priority = static_cast<int>(parse_whole_arg(a, need(), -1000000, 1000000));
       } else if (a == "--vision-priority") {
-        vision_priority = std::stoi(need());
-        require(vision_priority >= 0 && vision_priority <= 99, "--vision-priority", vision_priority,
-                "must be an integer in [0, 99] (0: normal scheduling)");
+        vision_priority = static_cast<int>(parse_whole_arg(a + " (0: normal scheduling)", need(), 0, 99));
       } else if (a == "--cpu") {
-        ro.cpu = std::stoi(need());
+        ro.cpu = static_cast<int>(parse_whole_arg(a, need(), -1000000, 1000000));
       } else if (a == "--no-mlock") {
         ro.lock_memory = false;
       } else if (a == "--seed") {
-        seed = std::stoll(need());
-        require(seed >= 0, "--seed", static_cast<double>(seed), "must be >= 0");
+        seed = parse_whole_arg(a, need(), 0, LLONG_MAX);
       } else if (a == "--json") {
         json = true;
       } else if (a == "-h" || a == "--help") {

@@ -7,6 +7,7 @@
 // seed's Table I; with --seeds N also N Monte Carlo noise seeds (S, S+1, ...)
 // with mean, median and 95th percentile.  --compare adds the paper-faithful
 // estimator (Larsen + Algorithm 4, persistent) and the encoder-only one.
+#include <climits>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -266,11 +267,9 @@ int main(int argc, char** argv) {
     };
     try {
       if (a == "--seeds") {
-        seeds = std::stoi(need("--seeds"));
-        require(seeds >= 0 && seeds <= 1000000, "--seeds", seeds, "must lie in [0, 1000000]");
+        seeds = static_cast<int>(parse_whole_arg(a, need("--seeds"), 0, 1000000));
       } else if (a == "--seed") {
-        seed_arg = std::stoll(need("--seed"));
-        require(seed_arg >= 0, "--seed", static_cast<double>(seed_arg), "must be >= 0");
+        seed_arg = parse_whole_arg(a, need("--seed"), 0, LLONG_MAX);
       } else if (a == "--print-series-schema") {
         std::printf("%s\n", series_schema_json().c_str());
         return 0;

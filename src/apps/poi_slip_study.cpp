@@ -12,6 +12,7 @@
 // rate.  --check exits 1 when a target of issue 12 is missed:
 // detection >= 99 % within W frames, false alarms <= 1 % with outliers,
 // spread within 15 % of the predicted sigma.
+#include <climits>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -53,19 +54,18 @@ int main(int argc, char** argv) {
       return argv[++i];
     };
     try {
-      if (a == "--seeds") o.seeds = std::stoi(need());
-      else if (a == "--first-seed") o.first_seed = std::stoull(need());
-      else if (a == "--die") o.slip_die = std::stoi(need());
-      else if (a == "--time-in-die-ms") o.slip_time_in_die_s = std::stod(need()) * 1e-3;
-      else if (a == "--slip-um") o.slip_amount_m = std::stod(need()) * 1e-6;
-      else if (a == "--outliers") o.outlier_probability = std::stod(need());
-      else if (a == "--window-frames") o.window_frames = std::stoi(need());
-      else if (a == "--threads") o.threads = std::stoi(need());
+      if (a == "--seeds") o.seeds = static_cast<int>(parse_whole_arg(a, need(), 1, 1000000));
+      else if (a == "--first-seed") o.first_seed = static_cast<std::uint64_t>(parse_whole_arg(a, need(), 0, LLONG_MAX));
+      else if (a == "--die") o.slip_die = static_cast<int>(parse_whole_arg(a, need(), 1, 100000));
+      else if (a == "--time-in-die-ms") o.slip_time_in_die_s = parse_number_arg(a, need(), 0.0, 1e6) * 1e-3;
+      else if (a == "--slip-um") o.slip_amount_m = parse_number_arg(a, need(), -1e6, 1e6) * 1e-6;
+      else if (a == "--outliers") o.outlier_probability = parse_number_arg(a, need(), 0.0, 1.0);
+      else if (a == "--window-frames") o.window_frames = static_cast<int>(parse_whole_arg(a, need(), 1, 1000000));
+      else if (a == "--threads") o.threads = static_cast<int>(parse_whole_arg(a, need(), 1, 256));
       else if (a == "--sigma-vision-um") {
-        sigma_vision_um = std::stod(need());
-        require_in_range("--sigma-vision-um", sigma_vision_um, 0.001, 100.0);
-      } else if (a == "--cusum-threshold") cusum_threshold = std::stod(need());
-      else if (a == "--cusum-drift") cusum_drift = std::stod(need());
+        sigma_vision_um = parse_number_arg(a, need(), 0.001, 100.0);
+      } else if (a == "--cusum-threshold") cusum_threshold = parse_number_arg(a, need(), 1e-6, 1e6);
+      else if (a == "--cusum-drift") cusum_drift = parse_number_arg(a, need(), 1e-6, 100.0);
       else if (a == "--machine") machine = need();
       else if (a == "--check") check = true;
       else if (a == "-h" || a == "--help") {

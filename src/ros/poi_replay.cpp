@@ -76,13 +76,14 @@ double worst_of(double a, double b) {
   return std::max(a, b);
 }
 
+constexpr const char* kUsage =
+    "usage: poi_replay --bag RUN.bag --scenario FILE [--machine synthetic|full] [--set KEY=VALUE]..."
+    "\n                  [--grid KEY=V1,V2,...]... [--objective truth|innovations] [--write-best FILE] "
+    "[--csv FILE]\n       poi_replay --bag LEARNING.bag --learning FILE [--setup FILE] [--models FILE] "
+    "[--error E] --write-theta FILE\n";
+
 [[noreturn]] void usage(const std::string& why) {
-  std::fprintf(stderr,
-               "poi_replay: %s\nusage: poi_replay --bag RUN.bag --scenario FILE [--machine synthetic|full] [--set KEY=VALUE]..."
-               "\n                  [--grid KEY=V1,V2,...]... [--objective truth|innovations] [--write-best FILE] "
-               "[--csv FILE]\n       poi_replay --bag LEARNING.bag --learning FILE [--setup FILE] [--models FILE] "
-               "[--error E] --write-theta FILE\n",
-               why.c_str());
+  std::fprintf(stderr, "poi_replay: %s\n%s", why.c_str(), kUsage);
   std::exit(2);
 }
 
@@ -352,6 +353,10 @@ int main(int argc, char** argv) {
   std::vector<std::string> sets, grids;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
+    if (a == "-h" || a == "--help") {
+      std::printf("%s", kUsage);
+      return 0;
+    }
     if (a.rfind("--", 0) != 0 || i + 1 >= argc) usage("bad argument '" + a + "'");
     const std::string k = a.substr(2), v = argv[++i];
     if (k == "set") {
