@@ -95,6 +95,10 @@ add_library(poi_motion::sim ALIAS poi_motion_sim)
 target_link_libraries(poi_motion_sim PUBLIC poi_motion::core PRIVATE yaml-cpp PkgConfig::ODE PkgConfig::MATIO)
 target_compile_options(poi_motion_sim PRIVATE ${POI_MOTION_WARNINGS})
 set_target_properties(poi_motion_sim PROPERTIES POSITION_INDEPENDENT_CODE ON)
+# Where the shipped scenarios are installed: the apps' default scenario when
+# they run outside the repository (default_scenario_path()).
+target_compile_definitions(poi_motion_sim PRIVATE
+  POI_MOTION_SHARE_DIR="${CMAKE_INSTALL_PREFIX}/${CATKIN_PACKAGE_SHARE_DESTINATION}")
 
 # ---------------------------------------------------------------------------
 # ROS 1 wrapper: thin nodes and nodelets over the core.  Debian's pluginlib is
@@ -228,7 +232,8 @@ if(POI_MOTION_BUILD_TESTS AND CATKIN_ENABLE_TESTING)
            $<TARGET_FILE:poi_rt_loop> ${CMAKE_CURRENT_SOURCE_DIR}/config/scenario1_hv1.yaml)
   # Command lines (issue 16): numbers read whole, --help answered, unknown options refused.
   add_test(NAME test_command_lines COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test/test_command_lines.py
-           ${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION} ${CMAKE_CURRENT_SOURCE_DIR}/config/scenario1_hv1.yaml)
+           ${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION} ${CMAKE_CURRENT_SOURCE_DIR}/config/scenario1_hv1.yaml
+           ${CMAKE_INSTALL_PREFIX}/${CATKIN_PACKAGE_SHARE_DESTINATION})
   # Network isolation (issue 12): a launch through run_launch.py listens in a namespace of its own, unreachable
   # from outside it; POI_MOTION_NETWORK=host, the control, is reachable.
   add_test(NAME test_network_isolation

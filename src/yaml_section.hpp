@@ -25,6 +25,17 @@ class Section {
   Section(const YAML::Node& node, std::string path) : node_(node), path_(std::move(path)) {
     if (node_ && !node_.IsNull() && !node_.IsMap())
       throw ConfigError((path_.empty() ? std::string("<top level>") : path_) + ": must be a mapping of key: value");
+    // yaml-cpp keeps both entries of a key given twice and reads the first: a
+    // second value would be silently ignored, so a key given twice is an error.
+    if (node_ && node_.IsMap()) {
+      std::set<std::string> seen;
+      for (const auto& kv : node_) {
+        const std::string key = kv.first.IsScalar() ? kv.first.Scalar() : std::string("<non-scalar key>");
+        if (!seen.insert(key).second) {
+          throw ConfigError(key_path(key) + ": given twice (a key takes one value; remove one of them)");
+        }
+      }
+    }
   }
 
   std::string key_path(const std::string& key) const { return path_.empty() ? key : path_ + "." + key; }

@@ -261,10 +261,13 @@ class AttackLearning(unittest.TestCase):
                         lambda e, a, tick=tick: [(enc_pub, enc(e, tick=tick(e), pos=0.1))], ENC_KEYS,
                         ("encoder stale", 1))
         ACC_NAN = "refused (NaN in the trial's acc: not learned from), counted; the genuine one then a duplicate"
+        # k+1 after the newest tick we saw of either sensor: the held simulator's
+        # accelerometer sample of the encoder's last tick may be on its way to the
+        # controller and not to us yet (a CI run forged that tick, a duplicate).
         for cid, v in (("acc_nan", NAN), ("acc_inf", INF), ("acc_neg_1e300", -1e300), ("acc_2e4", 2e4)):
             sample_case(cid, "AccelerometerSample tick k+1 (before the genuine one), acceleration %g m/s^2" % v, ACC_NAN,
-                        lambda e, a, v=v: [(acc_pub, acc(a, a=v))], ACC_KEYS, ("accelerometer samples rejected", 1),
-                        counted=2)
+                        lambda e, a, v=v: [(acc_pub, acc(a, tick=max(a.tick, e.tick) + 1, a=v))], ACC_KEYS,
+                        ("accelerometer samples rejected", 1), counted=2)
         sample_case("acc_tick_zero", "AccelerometerSample tick 0",
                     "ignored (outside the trial, or in trial 0 a second sample of tick 0), counted",
                     lambda e, a: [(acc_pub, acc(a, tick=0))], ACC_KEYS, None)

@@ -5,7 +5,10 @@ and a message naming the option, the text and the accepted range, not read as
 5, 2 and 1), answers --help with its usage on stdout and exit code 0, and
 refuses an unknown option with exit code 2.
 
-usage: test_command_lines.py BIN_DIR CONFIG
+Run from another directory with no scenario argument, the apps take the
+installed scenario (when the package is installed: SHARE_DIR).
+
+usage: test_command_lines.py BIN_DIR CONFIG [SHARE_DIR]
 """
 import os
 import subprocess
@@ -14,12 +17,13 @@ import unittest
 
 BIN = sys.argv[1] if len(sys.argv) > 1 else "."
 CONFIG = sys.argv[2] if len(sys.argv) > 2 else "config/scenario1_hv1.yaml"
+SHARE = sys.argv[3] if len(sys.argv) > 3 else ""
 TIMEOUT_S = 60
 
 
-def run(*args):
-    p = subprocess.run([os.path.join(BIN, args[0])] + list(args[1:]), stdout=subprocess.PIPE,
-                       stderr=subprocess.PIPE, text=True, timeout=TIMEOUT_S)
+def run(*args, cwd=None):
+    p = subprocess.run([os.path.join(os.path.abspath(BIN), args[0])] + list(args[1:]), stdout=subprocess.PIPE,
+                       stderr=subprocess.PIPE, text=True, timeout=TIMEOUT_S, cwd=cwd)
     return p.returncode, p.stdout, p.stderr
 
 
@@ -65,6 +69,30 @@ class CommandLines(unittest.TestCase):
                 rc, out, err = run(*args)
                 self.assertEqual(rc, 2, (out, err))
                 self.assertTrue("unknown option" in err or "usage" in err, err)
+
+    def test_the_default_scenario_from_anywhere(self):
+        installed = os.path.join(SHARE, "config", "scenario1_hv1.yaml")
+        if not SHARE or not os.path.exists(installed):
+            self.skipTest("the package is not installed (%s)" % installed)
+        rc, out, err = run("poi_run", "--seeds", "0", cwd="/")
+        self.assertEqual(rc, 0, err)
+        self.assertIn(installed, out)
+
+    def test_an_empty_or_twice_keyed_file_is_refused(self):
+        import tempfile
+        with tempfile.TemporaryDirectory() as d:
+            empty = os.path.join(d, "empty.yaml")
+            with open(empty, "w") as f:
+                f.write("# nothing\n")
+            rc, out, err = run("poi_run", empty)
+            self.assertEqual(rc, 2, (out, err))
+            self.assertIn(empty + ": empty", err)
+            twice = os.path.join(d, "twice.yaml")
+            with open(twice, "w") as f:
+                f.write("seed: 1\nsensors: {h_vision_ms: 1}\nsensors: {h_vision_ms: 8}\n")
+            rc, out, err = run("poi_run", twice)
+            self.assertEqual(rc, 2, (out, err))
+            self.assertIn("sensors: given twice", err)
 
     def test_a_number_read_whole_still_runs(self):
         rc, out, err = run("poi_run", CONFIG, "--seeds", "2", "--seed", "7", "--json")

@@ -234,6 +234,27 @@ TEST(ScenarioLoad, BadFileContentNamesThePath) {
   fs::remove(p);
 }
 
+// An empty file (or one of comments only) is refused, naming it: a file that
+// says nothing is a mistake, not "every default" (parse_scenario("") keeps
+// the defaults for code).
+TEST(ScenarioLoad, EmptyFileIsRefused) {
+  for (const char* text : {"", "# only a comment\n", "\n\n"}) {
+    const fs::path p = fs::temp_directory_path() / "poi_motion_test_scenario_empty.yaml";
+    {
+      std::ofstream f(p);
+      f << text;
+    }
+    try {
+      load_scenario(p.string());
+      ADD_FAILURE() << "no throw for '" << text << "'";
+    } catch (const ConfigError& e) {
+      expect_contains(e.what(), p.string());
+      expect_contains(e.what(), "empty");
+    }
+    fs::remove(p);
+  }
+}
+
 // ---------------------------------------------------------------------------
 // Defaults.
 
@@ -331,6 +352,16 @@ TEST(ScenarioErrors, UnknownKeyIsRefused) {
   expect_contains(config_error("disturbances: {slips: [{die: 1, time: 3}]}"), "disturbances.slips[0].time");
   expect_contains(config_error("plant: {mass: 4}"), "plant.mass");
   expect_contains(config_error("seed_table1: {sse: [1]}"), "seed_table1.sse");
+}
+
+// A key given twice: yaml-cpp reads the first and would drop the second
+// silently; it is refused, naming the key's full path, at any depth.
+TEST(ScenarioErrors, KeyGivenTwiceIsRefused) {
+  expect_contains(config_error("seed: 1\nseed: 2\n"), "seed: given twice");
+  expect_contains(config_error("sensors:\n  h_vision_ms: 1\n  h_vision_ms: 8\n"), "sensors.h_vision_ms: given twice");
+  expect_contains(config_error("sensors: {h_vision_ms: 1}\nsensors: {h_vision_ms: 8}\n"), "sensors: given twice");
+  expect_contains(config_error("disturbances: {slips: [{die: 1, die: 2, time_ms: 3, amount_um: 1}]}"),
+                  "disturbances.slips[0].die: given twice");
 }
 
 TEST(ScenarioErrors, OutOfRangeNamesKeyValueAndRange) {

@@ -75,7 +75,7 @@ void print_table(const CameraStudyResult& r, const char* title, double scale, co
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string path = "config/scenario1_hv1.yaml";
+  std::string path = default_scenario_path();
   int seeds = 200, threads = 2;
   std::uint64_t first = 1;
   bool json = false;

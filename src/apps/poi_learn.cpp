@@ -27,6 +27,7 @@
 #include <vector>
 
 #include "poi_motion/experiment/flexible_trial.hpp"
+#include "poi_motion/experiment/scenario.hpp"
 #include "poi_motion/io/mat_file.hpp"
 #include "poi_motion/learning/poi_learning.hpp"
 #include "poi_motion/validation.hpp"
@@ -36,9 +37,9 @@ using namespace poi_motion;
 namespace {
 
 struct Options {
-  std::string setup = "config/flexible_machine.yaml";
-  std::string models = "config/flexible_models.yaml";
-  std::string learning = "config/flexible_learning.yaml";
+  std::string setup = shipped_config_path("flexible_machine.yaml");
+  std::string models = shipped_config_path("flexible_models.yaml");
+  std::string learning = shipped_config_path("flexible_learning.yaml");
   int trials = -1;
   std::vector<LearningSignal> signals = {LearningSignal::kEncoder, LearningSignal::kFused, LearningSignal::kTrue};
   long long seed = -1;

@@ -124,7 +124,7 @@ void usage() {
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string path = "config/scenario1_hv1.yaml";
+  std::string path = default_scenario_path();
   RealtimeOptions ro;
   long long periods = -1, seed = 1;
   int vision_priority = -1;  // -1: ten below the loop's (0 when the loop has none)

@@ -250,7 +250,7 @@ void print_model(const Scenario& sc) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string path = "config/scenario1_hv1.yaml";
+  std::string path = default_scenario_path();
   std::string csv, mat;
   int seeds = 0;
   long long seed_arg = -1;

@@ -39,7 +39,7 @@ double share(int n, int of) { return of > 0 ? 100.0 * n / of : 0.0; }
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string path = "config/scenario1_hv1.yaml";
+  std::string path = default_scenario_path();
   SlipStudyOptions o;
   double sigma_vision_um = -1.0, cusum_threshold = -1.0, cusum_drift = -1.0;
   bool check = false;

@@ -542,11 +542,29 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
   }
 }
 
+std::string shipped_config_path(const std::string& file) {
+  const std::string local = "config/" + file;
+  if (std::ifstream(local).good()) return local;
+  return std::string(POI_MOTION_SHARE_DIR) + "/config/" + file;
+}
+
+std::string default_scenario_path() { return shipped_config_path("scenario1_hv1.yaml"); }
+
 Scenario load_scenario(const std::string& path) {
   std::ifstream f(path);
   if (!f) throw std::runtime_error("cannot read scenario file '" + path + "'");
   std::stringstream ss;
   ss << f.rdbuf();
+  // An empty file (or comments only) is a mistake, not "every default".
+  YAML::Node root;
+  try {
+    root = YAML::Load(ss.str());
+  } catch (const YAML::Exception&) {
+    return parse_scenario(ss.str(), path);  // its message names the YAML error
+  }
+  if (!root || root.IsNull()) {
+    throw ConfigError(path + ": empty: a scenario file needs its keys (config/scenario1_hv1.yaml lists them all)");
+  }
   return parse_scenario(ss.str(), path);
 }
 

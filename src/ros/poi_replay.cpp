@@ -300,8 +300,8 @@ int run_learning(const std::string& bag_path, const std::map<std::string, std::s
     const auto it = o.find(k);
     return it == o.end() ? def : it->second;
   };
-  const FlexibleSetup setup = load_flexible_setup(get("setup", "config/flexible_machine.yaml"));
-  const FlexibleModels models = load_flexible_models(get("models", "config/flexible_models.yaml"));
+  const FlexibleSetup setup = load_flexible_setup(get("setup", poi_motion::shipped_config_path("flexible_machine.yaml")));
+  const FlexibleModels models = load_flexible_models(get("models", poi_motion::shipped_config_path("flexible_models.yaml")));
   LearningConfig cfg = load_learning_config(get("learning", ""), setup.machine.h_s);
   if (o.count("error")) cfg.signal = parse_learning_signal(o.at("error"), "--error");
   const PoiLearner learner(learning_loop(setup), models, cfg);

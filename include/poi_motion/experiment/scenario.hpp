@@ -153,6 +153,14 @@ struct Scenario {
   void validate() const;
 };
 
+//! A shipped config file by name: config/<file> from the working directory
+//! (the repository) when it is there, else the installed copy
+//! (<install>/share/poi_motion/config/<file>): the apps' defaults, so that they
+//! run from anywhere.
+std::string shipped_config_path(const std::string& file);
+//! The apps' default scenario: shipped_config_path("scenario1_hv1.yaml").
+std::string default_scenario_path();
+
 //! Parses YAML text; `source` names it in error messages.
 Scenario parse_scenario(const std::string& yaml_text, const std::string& source = "<string>");
 //! Reads and parses a file.  Throws ConfigError (bad content) or std::runtime_error (unreadable).
