@@ -36,8 +36,13 @@
   <depend>eigen</depend>
   <depend>yaml-cpp</depend>
   <depend>libopencv-dev</depend>
-  <depend>libode-dev</depend>
-  <depend>libmatio-dev</depend>
+  <depend>opende</depend>            <!-- rosdep key of ODE (Debian: libode-dev) -->
+  <depend>matio</depend>             <!-- rosdep key of matio (Debian: libmatio-dev) -->
+  <depend>boost</depend>
+  <depend>pluginlib</depend>         <!-- the nodelets' class_list_macros -->
+  <depend>geometry_msgs</depend>     <!-- the table's and the camera's transforms -->
+  <exec_depend>python3-matplotlib</exec_depend>  <!-- poi_report.py's figures -->
+  <exec_depend>rosbash</exec_depend>  <!-- rosrun, as the README writes it -->
 
   <test_depend>gtest</test_depend>
   <test_depend>benchmark</test_depend>

@@ -22,6 +22,7 @@ PACKAGES=(
   libgeometry-msgs-dev libros-rosgraph-msgs-dev python3-roslaunch
   libstd-srvs-dev python3-std-srvs libactionlib-dev libactionlib-msgs-dev ros-actionlib-msgs python3-actionlib python3-actionlib-msgs python3-tf2-msgs
   python3-opencv python3-sensor-msgs
+  rosbash
   rt-tests
 )
 

@@ -15,7 +15,7 @@ or by hand with poi_run --csv / --json.  Read from it:
   machines.json     (optional) the same for both machines (poi_run --machine both --seeds N --json)
   table.txt, machines.txt, ros/table.txt   (optional) poi_run's / the ROS run's printed tables
 
-Written to RESULTS_DIR/report/ (or DIR/report/ with --out DIR):
+Written to RESULTS_DIR/report/ (or into DIR itself with --out DIR):
 
   fig*.png / .svg   the seed's Fig. 7a, 7b, 8 and 9 for this run, estimator
                     diagnostics (innovations, NIS, offset), forces, synthetic
@@ -1327,8 +1327,7 @@ def build(args):
                          "no innovation / NIS figure for it." % os.path.basename(s.path))
     learn = read_learning(args.learning, notes) if args.learning else None
 
-    outroot = args.out or results
-    outdir = os.path.join(outroot, "report")
+    outdir = args.out or os.path.join(results, "report")
     os.makedirs(outdir, exist_ok=True)
     geo = Geometry(scen, sets, notes)
 
@@ -1529,7 +1528,7 @@ def main(argv):
     ap.add_argument("results", metavar="RESULTS_DIR", help="a results folder holding series.csv")
     ap.add_argument("--scenario", metavar="FILE", help="scenario YAML (default: the one named in metrics.json)")
     ap.add_argument("--learning", metavar="DIR", help="a poi_learn --out folder (learning curves)")
-    ap.add_argument("--out", metavar="DIR", help="write DIR/report/ instead of RESULTS_DIR/report/")
+    ap.add_argument("--out", metavar="DIR", help="write the report into DIR instead of RESULTS_DIR/report/")
     ap.add_argument("--zoom-ms", type=float, default=8.0, help="length of the Fig. 7a window [ms] (default 8)")
     ap.add_argument("--poi-run", metavar="PATH", help="poi_run, for the series' column schema (default: beside this "
                     "script, the install space, or PATH)")

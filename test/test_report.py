@@ -461,7 +461,7 @@ class PartialAndBadFolders(unittest.TestCase):
     def test_only_series_csv(self):
         r = RUNS["only"]
         self.assertEqual(r.returncode, 0, r.stderr)
-        out = os.path.join(TMP, "only_out", "report")
+        out = os.path.join(TMP, "only_out")  # --out DIR: the report goes into DIR itself
         self.assertEqual(os.path.realpath(r.stdout.strip().splitlines()[-1]),
                          os.path.realpath(os.path.join(out, "report.html")))
         self.assertFalse(os.path.exists(os.path.join(TMP, "only_series", "report")), "--out was ignored")
