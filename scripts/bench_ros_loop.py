@@ -26,10 +26,11 @@ import statistics
 import subprocess
 import sys
 import tempfile
-import time
 
 LINE = re.compile(r"lock-step: ([0-9.]+) s simulated in ([0-9.]+) s wall")
 H_ENCODER_S = 1.25e-4
+H_VISION_S = 1e-3     # the benchmark scenario's frames (scenario_file)
+ITERATION_S = 0.05    # and its iteration (the default)
 OFFSETS = [20, 15, 10, 5, 0, 5, 10, 15]  # 5 um steps: neighbours never touch
 
 
@@ -56,17 +57,27 @@ def lockstep(scenario, machine, nodelets):
     return float(m.group(1)), float(m.group(2))
 
 
-def poi_run_wall(poi_run, scenario, machine):
-    t0 = time.perf_counter()
-    subprocess.run([poi_run, scenario, "--machine", machine], check=True, capture_output=True)
-    return time.perf_counter() - t0
+SPEED = re.compile(r"speed: .*\(([0-9.]+) ms for ([0-9.]+) ms simulated")
+
+
+def poi_run_compute(poi_run, scenario, machine):
+    """The single run's own compute time [s], as poi_run's "speed:" line says:
+    from tick 0 to the last, like the simulator's lock-step figure.  (The
+    process's wall time, start-up and scenario loading included, was used
+    before and could exceed a short ROS run's: negative hop costs.)"""
+    out = subprocess.run([poi_run, scenario, "--machine", machine], check=True, capture_output=True,
+                         text=True).stdout
+    m = SPEED.search(out)
+    if not m:
+        sys.exit("bench_ros_loop: no speed line in poi_run's output:\n" + out[-2000:])
+    return float(m.group(1)) * 1e-3
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--dies", type=int, default=40, help="dies per synthetic run (400 ticks each; default 40)")
     ap.add_argument("--full-dies", type=int, default=10, help="dies per full-machine run (default 10)")
-    ap.add_argument("--repeats", type=int, default=5, help="runs per row; the median is printed (default 3)")
+    ap.add_argument("--repeats", type=int, default=5, help="runs per row; the median is printed (default 5)")
     ap.add_argument("--poi-run", default=None, help="path of poi_run (default: beside this script)")
     a = ap.parse_args()
     poi_run = a.poi_run or os.path.join(os.path.dirname(os.path.abspath(__file__)), "poi_run")
@@ -87,7 +98,7 @@ def main():
                 rows[(machine, layout)] = (ticks, wall_s, dies)
                 print("%-10s %-9s %6d %8d %9.3f %11.0f %9.2f" % (machine, layout, dies, ticks, wall_s,
                                                                   ticks / wall_s, sim_s / wall_s))
-            rows[(machine, "poi_run")] = statistics.median(poi_run_wall(poi_run, sc, machine)
+            rows[(machine, "poi_run")] = statistics.median(poi_run_compute(poi_run, sc, machine)
                                                            for _ in range(a.repeats))
 
         print()
@@ -96,12 +107,19 @@ def main():
             ticks_s, wall_s, dies_s = rows[("synthetic", layout)]
             per_tick = (wall_s - rows[("synthetic", "poi_run")]) / ticks_s
             ticks_f, wall_f, dies_f = rows[("full", layout)]
-            frames = dies_f * 50
+            frames = dies_f * round(ITERATION_S / H_VISION_S)
             compute_per_frame = (rows[("full", "poi_run")] - rows[("synthetic", "poi_run")] * dies_f / dies_s) / frames
             frame_total = (wall_f - ticks_f * (wall_s / ticks_s)) / frames
             print("%-9s %-34s %12.1f" % (layout, "encoder->command round trip /tick", per_tick * 1e6))
             print("%-9s %-34s %12.1f" % (layout, "frame: render+image+localise+ack", frame_total * 1e6))
-            print("%-9s %-34s %12.1f" % (layout, "  of which messaging (- poi_run)", (frame_total - compute_per_frame) * 1e6))
+            messaging = frame_total - compute_per_frame
+            if messaging >= 0.0:
+                print("%-9s %-34s %12.1f" % (layout, "  of which messaging (- poi_run)", messaging * 1e6))
+            else:
+                # Separate processes render, localise and pass ticks at once on
+                # two cores: the frame's work hides behind the ticks' messaging,
+                # and the serial split (ticks + frames) does not hold.
+                print("%-9s %-34s %12s" % (layout, "  of which messaging (- poi_run)", "overlapped"))
         print("%-9s %-34s %12.1f" % ("-", "render + localise (poi_run) /frame", compute_per_frame * 1e6))
 
         print()
