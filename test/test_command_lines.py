@@ -94,6 +94,19 @@ class CommandLines(unittest.TestCase):
             self.assertEqual(rc, 2, (out, err))
             self.assertIn("sensors: given twice", err)
 
+    def test_the_camera_profile_is_named_or_refused(self):
+        rc, out, err = run("poi_run", CONFIG, "--machine", "full", "--camera", "real")
+        self.assertEqual(rc, 2, (out, err))
+        self.assertIn("--camera = 'real': must be 'ideal' or 'faithful'", err)
+        rc, out, err = run("poi_run", CONFIG, "--machine", "full", "--print-model")
+        self.assertEqual(rc, 0, err)
+        for camera, says in (("ideal", "ideal camera, the filter takes it as white"),
+                             ("faithful", "error-prone camera, the filter takes it as modelled")):
+            with self.subTest(camera=camera):
+                rc, out, err = run("poi_run", CONFIG, "--camera", camera, "--seeds", "0")
+                self.assertEqual(rc, 0, err)
+                self.assertIn(says, out)
+
     def test_a_number_read_whole_still_runs(self):
         rc, out, err = run("poi_run", CONFIG, "--seeds", "2", "--seed", "7", "--json")
         self.assertEqual(rc, 0, err)
