@@ -346,9 +346,16 @@ int main(int argc, char** argv) {
       literal.sc.estimator.fusion = DelayedFusion::kLarsen;
       literal.sc.estimator.bias = BiasHandling::kThresholdLiteral;
       literal.sc.estimator.gating = false;
-      Variant enc{"encoder-only: bias none", base};
+      // Encoder-only: no offset state, and the frames given no weight (R_v
+      // 1 cm).  With the machine's R_v its frames, which disagree with it by
+      // the die's offset, read as a diverged estimator on the full machine
+      // (NIS window 3900 against 50): a supervisor fault at tick 159 that
+      // held the table for every later die.
+      Variant enc{"encoder-only: bias none", seed_filter};
       enc.sc.estimator.bias = BiasHandling::kNone;
       enc.sc.estimator.gating = false;
+      enc.sc.estimator_sigma_vision_m = 1e-2;
+      enc.sc.set_machine(enc.sc.machine);
       variants.push_back(paper);
       variants.push_back(literal);
       variants.push_back(enc);
