@@ -225,13 +225,9 @@ void Scenario::validate() const {
   }
 }
 
-Scenario parse_scenario(const std::string& yaml_text, const std::string& source) {
-  YAML::Node root;
-  try {
-    root = YAML::Load(yaml_text);
-  } catch (const YAML::Exception& e) {
-    throw ConfigError(source + ": not valid YAML: " + e.what());
-  }
+namespace {
+
+Scenario scenario_from_node(const YAML::Node& root, const std::string& source) {
   try {
     Scenario sc;
     sc.source = source;
@@ -357,9 +353,8 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
       er.fiducial_sigma_m = ce.number("fiducial_sigma_um", er.fiducial_sigma_m, 1e-6, 0.0, 1e3);
     }
     ce.finish();
-    sc.camera_errors = profile == "faithful" || (sc.camera_errors_by_machine && sc.machine == Machine::kFull)
-                           ? sc.camera_errors_faithful
-                           : sc.camera_errors_ideal;
+    // (by machine: set_machine below chooses again)
+    sc.camera_errors = profile == "faithful" ? sc.camera_errors_faithful : sc.camera_errors_ideal;
 
     Section loc(top.get("localizer"), "localizer");
     LocalizerParams& lp = sc.localizer;
@@ -542,6 +537,12 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
   }
 }
 
+}  // namespace
+
+Scenario parse_scenario(const std::string& yaml_text, const std::string& source) {
+  return scenario_from_node(detail::load_yaml(yaml_text, source), source);
+}
+
 std::string shipped_config_path(const std::string& file) {
   const std::string local = "config/" + file;
   if (std::ifstream(local).good()) return local;
@@ -556,16 +557,11 @@ Scenario load_scenario(const std::string& path) {
   std::stringstream ss;
   ss << f.rdbuf();
   // An empty file (or comments only) is a mistake, not "every default".
-  YAML::Node root;
-  try {
-    root = YAML::Load(ss.str());
-  } catch (const YAML::Exception&) {
-    return parse_scenario(ss.str(), path);  // its message names the YAML error
-  }
+  const YAML::Node root = detail::load_yaml(ss.str(), path);
   if (!root || root.IsNull()) {
     throw ConfigError(path + ": empty: a scenario file needs its keys (config/scenario1_hv1.yaml lists them all)");
   }
-  return parse_scenario(ss.str(), path);
+  return scenario_from_node(root, path);
 }
 
 }  // namespace poi_motion

@@ -112,11 +112,11 @@ struct EstimatorParams {
   double vision_stamp_offset_s = 0.0;
   //! The camera's vibration against the table, modelled: its bridge is a
   //! mode (camera_mode_hz, camera_mode_damping) deflected camera_mode_m_per_n
-  //! per newton of the drive's force (its reaction).  The filter runs the mode
-  //! on the forces it knows (exactly discretised, from rest) and takes each
-  //! frame less the camera's displacement at its mid-exposure.  What excites
-  //! the mode otherwise (the floor) stays in R_v unless camera_mode_floor_m
-  //! says how much it is.  0 N/m: off (the seed's model).
+  //! per newton of the drive's force (its reaction).  The mode is two states
+  //! of the filter (c, c'), driven by the forces it knows (exactly
+  //! discretised), and a frame measures p + b + c at its mid-exposure.  What
+  //! excites the mode otherwise (the floor) stays in R_v unless
+  //! camera_mode_floor_m says how much it is.  0 N/m: off (the seed's model).
   double camera_mode_hz = 120.0;       //!< (0, 1e4]
   double camera_mode_damping = 0.05;   //!< (0, 1)
   double camera_mode_m_per_n = 0.0;    //!< [m/N], >= 0; 0: no camera model
